@@ -1,0 +1,31 @@
+"""The three-step incompressible SPH scheme of the paper, as step operators.
+
+One time step, n -> n+1 (``scheme.steps`` in a case file lists them in this order)::
+
+    body_force -> viscosity -> move_intermediate -> continuity -> pressure_explicit
+               -> pressure_correction -> xsph -> move_final
+
+Registered through the ``sphframe`` entry-point group; uses only sphframe's public API.
+"""
+
+from sphframe import hookimpl
+
+from .steps import (BodyForce, Continuity, MoveFinal, MoveIntermediate, PressureCorrection,
+                    PressureExplicit, Viscosity, XSPH)
+
+OPERATORS = {
+    "body_force": BodyForce,
+    "viscosity": Viscosity,
+    "move_intermediate": MoveIntermediate,
+    "continuity": Continuity,
+    "pressure_explicit": PressureExplicit,
+    "pressure_correction": PressureCorrection,
+    "xsph": XSPH,
+    "move_final": MoveFinal,
+}
+
+
+@hookimpl
+def sphframe_register_operators(registry):
+    for name, cls in OPERATORS.items():
+        registry.add(name, cls)

@@ -1,0 +1,247 @@
+"""Step operators of the three-step ISPH scheme (paper Eqs. 8-20).
+
+Conventions: the ``density`` field holds the latest density estimate rho* from continuity
+(Eq. 13); fluid particles occupy ``particles.ranges[FLUID]``; wall particles (kind WALL) take part
+in the pressure equation, dummy particles get their pressure from their boundary.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from sphframe import DUMMY, FLUID, WALL, CaseError, Operator, Param
+from sphframe import operators as sph
+
+
+def _fluid(p):
+    return p.ranges[FLUID]
+
+
+class BodyForce(Operator):
+    """Eq. 8: v* = v^n + g dt on the fluid (g from ``physics.gravity_m_s2``)."""
+
+    reads = ("velocity",)
+    writes = ("velocity",)
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        sph.add_uniform(p.velocity, self.ctx.gravity_m_s2, dt, a, b)
+        return p
+
+    def max_dt(self, p):
+        g = float(np.linalg.norm(self.ctx.gravity_m_s2))
+        return 0.25 * math.sqrt(self.ctx.h_m / g) if g > 0 else math.inf
+
+
+class Viscosity(Operator):
+    """Eqs. 9-12: v** = v* + dt (1/rho) div tau with tau = 2 eta(gamma_dot) D.
+
+    eta comes from the case's rheology law (``[rheology]``); this step does not know which law
+    it calls. Wall particles (velocity 0) enter the velocity gradient, which gives no-slip walls.
+    Writes the fields ``shear_rate`` [1/s] and ``viscosity`` [Pa s] for output.
+    """
+
+    reads = ("position", "velocity", "density", "mass")
+    writes = ("velocity", "shear_rate", "viscosity")
+    declares = {"shear_rate": 1, "viscosity": 1}
+
+    def __init__(self, *, params, ctx):
+        super().__init__(params=params, ctx=ctx)
+        if ctx.rheology is None:
+            raise CaseError(ctx.source, "rheology.law",
+                            "the 'viscosity' step needs a [rheology] table with a law")
+
+    def setup(self, p):
+        n, d = p.n, p.dim
+        self.grad = np.zeros((n, d, d))
+        self.strain = np.zeros((n, d, d))
+        self.tau = np.zeros((n, d, d))
+        self.acc = np.zeros((n, d))
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        kern = self.ctx.kernel.tuple
+        sph.velocity_gradient(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
+                              kern, 0, p.n, self.grad)
+        sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
+        self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
+        sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
+        sph.divergence_symmetric(p.position, p.mass, p.density, self.tau, nbrs.count, nbrs.index,
+                                 kern, a, b, self.acc)
+        sph.axpy(p.velocity, dt, self.acc, a, b)
+        return p
+
+    def max_dt(self, p):
+        nu = self.ctx.rheology.max_viscosity() / self.ctx.rho0_kg_m3
+        return 0.125 * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+
+
+class MoveIntermediate(Operator):
+    """r* = r^n + v** dt (after Eq. 12): the positions at which rho* and P are evaluated."""
+
+    reads = ("position_n", "velocity")
+    writes = ("position",)
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        sph.axpy(p.position, dt, p.velocity, a, b)
+        return p
+
+
+class Continuity(Operator):
+    """Eq. 13 at r*: rho* = rho^n + dt sum_j m_j (v**_i - v**_j) . grad_i W(r*_ij).
+
+    With ``carry_density = false`` (default) rho^n is taken as rho0 each step (the projection is
+    meant to restore rho0); ``true`` carries rho* forward as the paper's wording suggests, which
+    was unstable in every test (see docs/method.md).
+    """
+
+    params = {"carry_density": Param(False, "use the previous rho* as rho^n (unstable)", bool)}
+    reads = ("position", "velocity", "mass", "density")
+    writes = ("density",)
+
+    def setup(self, p):
+        self.rate = np.zeros(p.n)
+
+    def __call__(self, p, nbrs, dt):
+        sph.continuity_rate(p.position, p.mass, p.velocity, nbrs.count, nbrs.index,
+                            self.ctx.kernel.tuple, 0, p.n, self.rate)
+        if self.p["carry_density"]:
+            sph.axpy(p.density, dt, self.rate, 0, p.n)
+        else:
+            sph.affine(p.density, self.ctx.rho0_kg_m3, dt, self.rate, 0, p.n)
+        return p
+
+
+@njit(cache=True, parallel=True)
+def _jacobi_update(pressure, diag, off, rho, rho0, dt, surface, i0, i1, clamp, out):
+    """P_i = (s_i + sum_j K_ij P_j) / sum_j K_ij, s_i = (rho0 - rho*_i)/(rho0 dt^2) (Eq. 17)."""
+    inv = 1.0 / (rho0 * dt * dt)
+    for i in prange(i0, i1):
+        if surface[i] > 0.5 or diag[i] == 0.0:
+            out[i] = 0.0
+            continue
+        v = ((rho0 - rho[i]) * inv + off[i]) / diag[i]
+        out[i] = max(v, 0.0) if clamp else v
+
+
+@njit(cache=True, parallel=True)
+def _mark_surface(shepard, threshold, i0, i1, flag):
+    for i in prange(i0, i1):
+        flag[i] = 1.0 if shepard[i] < threshold else 0.0
+
+
+def lattice_shepard(kernel, dx: float) -> float:
+    """sum_j dx^dim W(|r_ij|) over a full square/cubic lattice (the interior kernel sum)."""
+    reach = int(math.ceil(kernel.support / dx)) + 1
+    offs = np.array(list(itertools.product(range(-reach, reach + 1), repeat=kernel.dim)), float)
+    r = np.linalg.norm(offs * dx, axis=1)
+    return float(np.sum(kernel.w(r)) * dx ** kernel.dim)
+
+
+class PressureExplicit(Operator):
+    """Eq. 17: the pressure Poisson equation div(1/rho* grad P) = (rho0 - rho*)/(rho0 dt^2),
+    discretised with Eq. 7 and relaxed by ``sweeps`` Jacobi evaluations per step (the paper: 1),
+    starting from the previous step's pressure.
+
+    Solved on fluid and wall particles; P = 0 on free-surface fluid particles, detected where
+    the kernel sum falls below ``free_surface_threshold`` times its interior value. After each
+    sweep the boundaries set the pressure of their dummy particles.
+    """
+
+    params = {
+        "sweeps": Param(1, "Jacobi evaluations per step", int, ge=1),
+        "free_surface_threshold": Param(0.9, "kernel sum / interior value below which a fluid "
+                                             "particle is on the free surface (P = 0)", gt=0.0,
+                                        le=1.0),
+        "eta_over_h": Param(0.1, "regularisation eta of Eq. 7, over h", gt=0.0),
+        "clamp_negative": Param(False, "set negative pressures to zero", bool),
+    }
+    reads = ("position", "density", "mass", "pressure")
+    writes = ("pressure", "free_surface")
+    declares = {"free_surface": 1}
+
+    def setup(self, p):
+        n = p.n
+        self.shepard = np.zeros(n)
+        self.diag = np.zeros(n)
+        self.off = np.zeros(n)
+        self.new = np.zeros(n)
+        self.s0 = lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
+        self.eta2 = (self.p["eta_over_h"] * self.ctx.h_m) ** 2
+        # solved: fluid plus wall particles (dummies are set by their boundary)
+        wall_end = p.ranges.get(WALL, (0, p.n_fluid))[1]
+        self.n_solved = max(p.n_fluid, wall_end)
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        kern = self.ctx.kernel.tuple
+        flag = p["free_surface"]
+        sph.shepard_sum(p.position, p.mass, p.density, nbrs.count, nbrs.index, kern, a, b,
+                        self.shepard)
+        _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
+        n = self.n_solved
+        for _ in range(self.p["sweeps"]):
+            sph.laplacian_split(p.position, p.mass, p.density, p.pressure, nbrs.count,
+                                nbrs.index, kern, self.eta2, 0, n, self.diag, self.off)
+            _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
+                           flag, 0, n, self.p["clamp_negative"], self.new)
+            p.pressure[:n] = self.new[:n]
+            self.ctx.boundaries.update_pressure(p)
+        return p
+
+
+class PressureCorrection(Operator):
+    """Eqs. 18-19: v^{n+1} = v** - dt (1/rho grad P)_i with the symmetric gradient (Eq. 5)."""
+
+    reads = ("position", "density", "mass", "pressure", "velocity")
+    writes = ("velocity",)
+
+    def setup(self, p):
+        self.acc = np.zeros((p.n, p.dim))
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        sph.gradient_symmetric(p.position, p.mass, p.density, p.pressure, nbrs.count, nbrs.index,
+                               self.ctx.kernel.tuple, a, b, self.acc)
+        sph.axpy(p.velocity, -dt, self.acc, a, b)
+        return p
+
+
+class XSPH(Operator):
+    """XSPH transport velocity v^ = v + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij over
+    fluid neighbours; used for the position update only (``epsilon = 0`` switches it off)."""
+
+    params = {"epsilon": Param(0.5, "XSPH factor (0 = off)", ge=0.0, le=1.0)}
+    reads = ("position", "velocity", "mass", "density")
+    writes = ("velocity_xsph",)
+    declares = {"velocity_xsph": "dim"}
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        sph.xsph_velocity(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
+                          self.ctx.kernel.tuple, self.p["epsilon"], a, b, a, b, p["velocity_xsph"])
+        return p
+
+
+@njit(cache=True, parallel=True)
+def _central(pos, pos_n, v_new, v_n, dt, i0, i1):
+    for i in prange(i0, i1):
+        for k in range(pos.shape[1]):
+            pos[i, k] = pos_n[i, k] + 0.5 * dt * (v_new[i, k] + v_n[i, k])
+
+
+class MoveFinal(Operator):
+    """Eq. 20: r^{n+1} = r^n + dt/2 (v^{n+1} + v^n), with the XSPH velocity as v^{n+1}."""
+
+    reads = ("position_n", "velocity_n", "velocity_xsph")
+    writes = ("position",)
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        _central(p.position, p.position_n, p["velocity_xsph"], p.velocity_n, dt, a, b)
+        return p

@@ -1,0 +1,152 @@
+"""A rectangular tank of fixed wall particles with an open top.
+
+Layout: the fluid lattice is cell-centred (first particle dx/2 from the wall surface), so wall
+particles continue it outward: layer 0 at dx/2 behind the wall surface is the *wall* layer (kind
+WALL: the pressure equation is solved on it), layers 1.. are *dummies* (kind DUMMY) that fill
+the kernel support. A dummy takes the pressure of its nearest wall particle plus the
+hydrostatic difference, P_d = P_w + rho0 g . (r_d - r_w), which keeps the fluid in hydrostatic
+balance next to the wall instead of letting it sink into a layer of too-low pressure.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from numba import njit, prange
+from scipy.spatial import cKDTree
+
+from sphframe import DUMMY, WALL, Boundary, CaseError, Param
+
+
+@njit(cache=True, parallel=True)
+def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
+    for k in prange(dummies.shape[0]):
+        pressure[dummies[k]] = pressure[parents[k]] + rho0 * offset_dot_g[k]
+
+
+@njit(cache=True, parallel=True)
+def _push_back(pos, vel, n_fluid, lo, hi, closed_top, gap):
+    """Fluid particles found beyond a wall surface are put back ``gap`` inside it and lose
+    their velocity component into the wall. Returns how many were moved."""
+    dim = pos.shape[1]
+    total = 0
+    for i in prange(n_fluid):
+        moved = 0
+        for k in range(dim):
+            if pos[i, k] < lo[k]:
+                pos[i, k] = lo[k] + gap
+                if vel[i, k] < 0.0:
+                    vel[i, k] = 0.0
+                moved = 1
+            elif pos[i, k] > hi[k] and (k < dim - 1 or closed_top):
+                pos[i, k] = hi[k] - gap
+                if vel[i, k] > 0.0:
+                    vel[i, k] = 0.0
+                moved = 1
+        total += moved
+    return total
+
+
+@njit(cache=True)
+def _count_outside(pos, n_fluid, lo, hi, closed_top):
+    dim = pos.shape[1]
+    c = 0
+    for i in range(n_fluid):
+        for k in range(dim):
+            if pos[i, k] < lo[k] or (pos[i, k] > hi[k] and (k < dim - 1 or closed_top)):
+                c += 1
+                break
+    return c
+
+
+class Tank(Boundary):
+    """Rectangular tank [origin, origin + size] with wall particles on every side but the top."""
+
+    params = {
+        "origin_m": Param([0.0, 0.0], "lower-left inner corner of the tank", list, length="dim"),
+        "size_m": Param(None, "inner length and height of the tank (one entry per axis)", list,
+                        length="dim"),
+        "layers": Param(3, "particle layers in the wall: 1 wall layer + (layers - 1) dummies; "
+                           "they must fill the kernel support", int, ge=1),
+        "closed_top": Param(False, "put a lid on the tank", bool),
+        "safeguard": Param(True, "put back fluid particles found beyond a wall surface "
+                                 "(counted in summary.json as wall_corrections)", bool),
+    }
+
+    def __init__(self, *, params, ctx, name):
+        super().__init__(params=params, ctx=ctx, name=name)
+        src, key = ctx.source, f"boundaries.{name}"
+        if params["size_m"] is None:
+            raise CaseError(src, f"{key}.size_m", "missing; required: the tank's inner size [m]")
+        self.lo = np.asarray(params["origin_m"], float)
+        self.hi = self.lo + np.asarray(params["size_m"], float)
+        if np.any(self.hi <= self.lo):
+            raise CaseError(src, f"{key}.size_m", f"value {params['size_m']} must be > 0 on every axis")
+        need = int(math.ceil(ctx.kernel.support / ctx.dx_m - 0.5))
+        if params["layers"] < need:
+            raise CaseError(src, f"{key}.layers", f"value {params['layers']} does not fill the "
+                            f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
+                            f" needs >= {need}")
+        self._points = None
+
+    def _lattice(self):
+        if self._points is None:
+            dx, L, dim = self.ctx.dx_m, self.p["layers"], self.ctx.dim
+            n_in = [int(round((b - a) / dx)) for a, b in zip(self.lo, self.hi)]
+            axes = [self.lo[k] + (np.arange(-L, n_in[k] + L) + 0.5) * dx for k in range(dim)]
+            if not self.p["closed_top"]:
+                axes[-1] = self.lo[-1] + (np.arange(-L, n_in[-1]) + 0.5) * dx
+            grid = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+            depth = np.max(np.maximum(self.lo - grid, grid - self.hi), axis=1)
+            keep = depth > 0
+            grid, depth = grid[keep], depth[keep]
+            layer = np.ceil(depth / dx - 1e-9).astype(int) - 1
+            self._points = (grid, layer)
+        return self._points
+
+    def count(self):
+        dx, L = self.ctx.dx_m, self.p["layers"]
+        n_in = [int(round((b - a) / dx)) for a, b in zip(self.lo, self.hi)]
+        full = np.prod([n + 2 * L for n in n_in[:-1]] + [n_in[-1] + L * (2 if self.p["closed_top"] else 1)])
+        return int(full - np.prod(n_in))
+
+    def blocks(self):
+        grid, layer = self._lattice()
+        rho0, m = self.ctx.rho0_kg_m3, self.ctx.rho0_kg_m3 * self.ctx.dx_m ** self.ctx.dim
+        out = []
+        for kind, sel in ((WALL, layer == 0), (DUMMY, layer > 0)):
+            pos = grid[sel]
+            out.append({"kind": kind, "position": pos, "mass": np.full(len(pos), m),
+                        "density": np.full(len(pos), rho0)})
+        return out
+
+    def interior(self):
+        return self.lo.copy(), self.hi.copy()
+
+    def setup(self, particles, starts):
+        grid, layer = self._lattice()
+        nw, nd = int(np.sum(layer == 0)), int(np.sum(layer > 0))
+        w0, d0 = starts
+        self.walls = np.arange(w0, w0 + nw)
+        self.dummies = np.arange(d0, d0 + nd)
+        pos = particles.position
+        _, nearest = cKDTree(pos[self.walls]).query(pos[self.dummies])
+        self.parents = self.walls[nearest]
+        self.offset_dot_g = (pos[self.dummies] - pos[self.parents]) @ self.ctx.gravity_m_s2
+        self.n_fluid = particles.n_fluid
+
+    def update_pressure(self, particles):
+        _dummy_pressure(particles.pressure, self.dummies, self.parents, self.offset_dot_g,
+                        self.ctx.rho0_kg_m3)
+
+    def enforce(self, particles):
+        if not self.p["safeguard"]:
+            return 0
+        return int(_push_back(particles.position, particles.velocity, self.n_fluid, self.lo,
+                              self.hi, self.p["closed_top"], 0.05 * self.ctx.dx_m))
+
+    def outside(self, particles):
+        return int(_count_outside(particles.position, self.n_fluid, self.lo, self.hi,
+                                  self.p["closed_top"]))

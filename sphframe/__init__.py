@@ -1,0 +1,24 @@
+"""sphframe: a plugin-based incompressible SPH framework for free-surface flows.
+
+Public API for users (:func:`run`) and plugin authors (base classes, parameters, the compiled
+SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
+"""
+
+from . import operators
+from .api import RunResult, prepare, run
+from .errors import CaseError, PluginError, RunAborted
+from .interfaces import Boundary, BoundarySet, Context, Operator, RheologyLaw, Writer
+from .kernels import Kernel
+from .neighbours import NeighbourList
+from .params import Param
+from .particles import DUMMY, FLUID, KIND_NAMES, WALL, Particles
+from .plugins import Plugins, hookimpl
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "run", "prepare", "RunResult", "CaseError", "PluginError", "RunAborted",
+    "Boundary", "BoundarySet", "Context", "Operator", "RheologyLaw", "Writer",
+    "Kernel", "NeighbourList", "Param", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
+    "Plugins", "hookimpl", "operators",
+]

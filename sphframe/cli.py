@@ -1,0 +1,113 @@
+"""The command line: ``sphframe run | cases | plugins | plot``.
+
+Exit codes: 0 success, 1 the run blew up (the frames so far and a last good frame are kept),
+2 bad input (the message names the file, the key, the value and what is allowed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .case import parse_value
+from .errors import CaseError, PluginError, RunAborted
+
+
+def _overrides(args) -> dict:
+    out = {}
+    for flag, key in (("tf", "time.end_s"), ("dx", "particles.dx_m"), ("dt", "time.dt_s"),
+                      ("out", "output.dir"), ("threads", "run.threads")):
+        v = getattr(args, flag)
+        if v is not None:
+            out[key] = v
+    for item in args.set or []:
+        if "=" not in item:
+            raise CaseError("--set", item, "expected KEY=VALUE, e.g. output.interval_s=0.02")
+        k, v = item.split("=", 1)
+        out[k.strip()] = parse_value(v.strip())
+    return out
+
+
+def cmd_run(args) -> int:
+    from .api import prepare
+    sim = prepare(args.case, _overrides(args))
+    print(f"sphframe: {sim.source}: {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
+          f"dt = {sim.dt:g} s, to t = {sim.case['time']['end_s']:g} s -> {sim.out_dir}",
+          file=sys.stderr)
+    s = sim.run()
+    print(f"sphframe: done: {s['steps']} steps in {s['wall_s']:.1f} s "
+          f"({s['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s); "
+          f"open {sim.out_dir / 'particles.pvd'} in ParaView", file=sys.stderr)
+    return 0
+
+
+def cmd_cases(args) -> int:
+    from .plugins import Plugins
+    reg = Plugins().cases
+    width = max((len(n) for n in reg.names()), default=4)
+    for e in reg.entries():
+        print(f"{e.name:<{width}}  {e.doc}")
+    return 0
+
+
+def cmd_plugins(args) -> int:
+    from .plugins import Plugins
+    rows = Plugins().describe()
+    for plugin, kind, name, doc in rows:
+        print(f"{plugin:<12} {kind:<11} {name:<20} {doc}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from . import plot
+    return plot.main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sphframe", description="Incompressible SPH for "
+                                 "free-surface flows (three-step ISPH).")
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a case file (or a bundled case by name)")
+    r.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")
+    r.add_argument("--tf", type=float, help="end time [s] (time.end_s)")
+    r.add_argument("--dx", type=float, help="particle spacing [m] (particles.dx_m)")
+    r.add_argument("--dt", type=float, help="time step [s] (time.dt_s)")
+    r.add_argument("--out", help="output folder (output.dir)")
+    r.add_argument("--threads", type=int, help="numba threads (run.threads)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="set any case key, e.g. --set output.interval_s=0.02 (repeatable)")
+    r.set_defaults(func=cmd_run)
+    sub.add_parser("cases", help="list the bundled cases").set_defaults(func=cmd_cases)
+    sub.add_parser("plugins", help="list what each plugin registers").set_defaults(func=cmd_plugins)
+    p = sub.add_parser("plot", help="render results to PNG (snapshots, validation plots)")
+    p.add_argument("what", choices=("snapshots", "front", "hydrostatic"),
+                   help="snapshots: particles at given times; front: surge front vs "
+                        "Martin & Moyce; hydrostatic: pressure vs depth")
+    p.add_argument("results", help="a results folder written by `sphframe run`")
+    p.add_argument("--times", type=float, nargs="*", help="snapshot times [s]")
+    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+    p.set_defaults(func=cmd_plot)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as e:
+        print(f"sphframe: error: {e}", file=sys.stderr)
+        return 2
+    except PluginError as e:
+        print(f"sphframe: plugin error: {e}", file=sys.stderr)
+        return 2
+    except RunAborted as e:
+        print(f"sphframe: {e}; frames written so far are kept, the last good state is "
+              f"frames/particles_last_good.vtu", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("sphframe: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

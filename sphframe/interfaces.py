@@ -1,0 +1,183 @@
+"""Base classes for plugins: step operators, rheology laws, boundaries and writers.
+
+Each declares its parameters as ``params = {name: Param(...)}``; the case loader validates the
+matching case-file table against them and passes the resolved values as ``self.p`` (a dict).
+Constructors take keywords only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .kernels import Kernel
+from .params import Param
+
+
+@dataclass
+class Context:
+    """What every plugin may know about the run, resolved from the case file.
+
+    ``dx_m`` initial particle spacing [m]; ``h_m`` smoothing length [m]; ``rho0_kg_m3`` reference
+    density; ``gravity_m_s2`` body force per unit mass (array of length dim) [m/s^2];
+    ``rheology`` the selected :class:`RheologyLaw` (or None); ``boundaries`` the
+    :class:`BoundarySet`; ``case`` the resolved case dict; ``source`` the case file's name.
+    """
+
+    dim: int
+    dx_m: float
+    h_m: float
+    kernel: Kernel
+    rho0_kg_m3: float
+    gravity_m_s2: np.ndarray
+    case: dict
+    source: str
+    rheology: Any = None
+    boundaries: Any = None
+    plugins: Any = None
+    extras: dict = field(default_factory=dict)
+
+
+class Operator:
+    """One step of the time-integration pipeline: ``particles = op(particles, nbrs, dt)``.
+
+    Subclasses set ``reads``/``writes`` (field names), ``declares`` (extra fields they create:
+    name -> components, ``1``, ``"dim"`` or ``"dim2"``), ``params`` (their ``[steps.<name>]``
+    table) and implement :meth:`__call__` by calling the compiled operators of
+    :mod:`sphframe.operators` on index ranges — never Python loops over particles.
+    """
+
+    reads: ClassVar[tuple[str, ...]] = ()
+    writes: ClassVar[tuple[str, ...]] = ()
+    declares: ClassVar[dict[str, Any]] = {}
+    params: ClassVar[dict[str, Param]] = {}
+
+    def __init__(self, *, params: dict, ctx: Context):
+        self.p = params
+        self.ctx = ctx
+
+    def setup(self, particles) -> None:
+        """Called once before the first step, after all fields are declared: allocate scratch."""
+
+    def __call__(self, particles, nbrs, dt: float):
+        """Advance ``particles`` in place through this stage for a step ``dt`` [s]; return them."""
+        raise NotImplementedError
+
+    def max_dt(self, particles) -> float:
+        """The largest stable step this operator allows now [s] (``inf`` if it sets no limit)."""
+        return float("inf")
+
+
+class RheologyLaw:
+    """A generalized-Newtonian law: apparent viscosity as a pure function ``eta(gamma_dot)``.
+
+    ``gamma_dot`` = sqrt(2 D:D) [1/s]; ``eta`` [Pa s]. Parameters carry units in their names.
+    """
+
+    params: ClassVar[dict[str, Param]] = {}
+
+    def __init__(self, *, params: dict):
+        self.p = params
+
+    def viscosity(self, gamma_dot: np.ndarray, out: np.ndarray) -> None:
+        """Write eta(gamma_dot) [Pa s] into ``out`` (same shape); must not allocate per call."""
+        raise NotImplementedError
+
+    def max_viscosity(self) -> float:
+        """The largest apparent viscosity the law can return [Pa s] (for the viscous dt limit)."""
+        raise NotImplementedError
+
+
+class Boundary:
+    """A boundary: makes its particles and applies its conditions.
+
+    Lifecycle: :meth:`count` (for the memory check) → :meth:`blocks` (particles to add) →
+    :meth:`setup` (after the set is assembled, with the start index of each block) → per step
+    :meth:`move`, :meth:`update_pressure` (called by pressure solvers) and :meth:`enforce`.
+    """
+
+    params: ClassVar[dict[str, Param]] = {}
+
+    def __init__(self, *, params: dict, ctx: Context, name: str):
+        self.p = params
+        self.ctx = ctx
+        self.name = name
+
+    def count(self) -> int:
+        """How many particles :meth:`blocks` will make (cheap; no arrays)."""
+        raise NotImplementedError
+
+    def blocks(self) -> list[dict]:
+        """Particle blocks ``{"kind": int, "position": (m, dim) array, ...extra fields}``."""
+        raise NotImplementedError
+
+    def interior(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) [m] of the region fluid may occupy, or None if the boundary encloses none."""
+        return None
+
+    def setup(self, particles, starts: list[int]) -> None:
+        """Called once the particle set exists; ``starts`` gives where each block begins."""
+
+    def move(self, particles, t: float, dt: float) -> None:
+        """Move boundary particles to time ``t + dt`` (moving walls only)."""
+
+    def update_pressure(self, particles) -> None:
+        """Set the pressure of particles on which the pressure equation is not solved."""
+
+    def enforce(self, particles) -> int:
+        """Last-resort no-penetration: put back fluid that crossed the boundary; return how many."""
+        return 0
+
+    def outside(self, particles) -> int:
+        """How many fluid particles are on the wrong side of this boundary now."""
+        return 0
+
+
+class BoundarySet:
+    """All boundaries of a case, called in case-file order."""
+
+    def __init__(self, items: list[Boundary]):
+        self.items = items
+
+    def move(self, particles, t, dt):
+        for b in self.items:
+            b.move(particles, t, dt)
+
+    def update_pressure(self, particles):
+        for b in self.items:
+            b.update_pressure(particles)
+
+    def enforce(self, particles) -> int:
+        return sum(b.enforce(particles) for b in self.items)
+
+    def outside(self, particles) -> int:
+        return sum(b.outside(particles) for b in self.items)
+
+    def interior(self):
+        boxes = [b.interior() for b in self.items]
+        boxes = [b for b in boxes if b is not None]
+        if not boxes:
+            return None
+        return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+
+
+class Writer:
+    """Writes output frames into ``out_dir``; every file is written under a temporary name and
+    renamed, so a killed run never leaves a half-written file."""
+
+    params: ClassVar[dict[str, Param]] = {}
+
+    def __init__(self, *, params: dict, ctx: Context, out_dir: Path):
+        self.p = params
+        self.ctx = ctx
+        self.out_dir = Path(out_dir)
+
+    def write(self, particles, t: float, step: int, label: str | None = None) -> None:
+        """Write one frame at time ``t`` [s]; ``label`` names special frames (``"last_good"``)."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Finish (e.g. the time-series index). Called once, also after an aborted run."""

@@ -1,0 +1,132 @@
+"""Neighbour search: a cell-linked list (cell size = search radius) built in numba.
+
+Particles are binned by a counting sort; each particle's neighbours (``j != i`` within the search
+radius) are stored in a fixed-width table ``index[i, :count[i]]``. The search radius is the kernel
+support plus a skin, so pairs stay valid while particles move within one step. The fluid block can
+be reordered by cell (:meth:`NeighbourList.fluid_order`) so neighbour loops walk memory in order.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def _cell_coord(x, lo, inv_cell, n):
+    c = int(math.floor((x - lo) * inv_cell)) if x == x else 0
+    if c < 0:
+        return 0
+    if c >= n:
+        return n - 1
+    return c
+
+
+@njit(cache=True)
+def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor):
+    n, dim = pos.shape
+    cell_start[:] = 0
+    for i in range(n):
+        c = 0
+        for k in range(dim):
+            c = c * ncell[k] + _cell_coord(pos[i, k], lo[k], inv_cell, ncell[k])
+        cell_of[i] = c
+        cell_start[c + 1] += 1
+    for c in range(cell_start.shape[0] - 1):
+        cell_start[c + 1] += cell_start[c]
+    for c in range(cell_start.shape[0] - 1):
+        cursor[c] = cell_start[c]
+    for i in range(n):
+        c = cell_of[i]
+        order[cursor[c]] = i
+        cursor[c] += 1
+
+
+@njit(cache=True, parallel=True)
+def _search(pos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, count):
+    """Fill ``index``/``count``; return the largest neighbour count found (may exceed width)."""
+    n, dim = pos.shape
+    width = index.shape[1]
+    worst = np.zeros(n, dtype=np.int64)
+    for i in prange(n):
+        cnt = 0
+        for o in range(offsets.shape[0]):
+            c = 0
+            inside = True
+            for k in range(dim):
+                ck = _cell_coord(pos[i, k], lo[k], inv_cell, ncell[k]) + offsets[o, k]
+                if ck < 0 or ck >= ncell[k]:
+                    inside = False
+                    break
+                c = c * ncell[k] + ck
+            if not inside:
+                continue
+            for s in range(cell_start[c], cell_start[c + 1]):
+                j = order[s]
+                if j == i:
+                    continue
+                d2 = 0.0
+                for k in range(dim):
+                    d = pos[i, k] - pos[j, k]
+                    d2 += d * d
+                if d2 < r2:
+                    if cnt < width:
+                        index[i, cnt] = j
+                    cnt += 1
+        count[i] = min(cnt, width)
+        worst[i] = cnt
+    return worst.max() if n > 0 else 0
+
+
+@njit(cache=True)
+def _fluid_order(order, n_fluid, out):
+    m = 0
+    for s in range(order.shape[0]):
+        i = order[s]
+        if i < n_fluid:
+            out[m] = i
+            m += 1
+
+
+class NeighbourList:
+    """Cell-linked-list neighbour table for ``n`` particles in ``dim`` dimensions.
+
+    ``lo``/``hi`` [m] bound the grid (particles outside are binned into the edge cells, so a
+    runaway particle costs time but never memory); ``radius`` [m] is the search radius.
+    After :meth:`build`, ``index[i, :count[i]]`` are the neighbours of ``i``.
+    """
+
+    def __init__(self, dim: int, n: int, radius: float, lo, hi, width: int = 48):
+        self.dim, self.n, self.radius = dim, n, float(radius)
+        self.lo = np.asarray(lo, dtype=np.float64)
+        hi = np.asarray(hi, dtype=np.float64)
+        self.inv_cell = 1.0 / self.radius
+        self.ncell = np.maximum(1, np.ceil((hi - self.lo) * self.inv_cell).astype(np.int64) + 1)
+        ncells = int(np.prod(self.ncell))
+        self.offsets = np.array(list(itertools.product((-1, 0, 1), repeat=dim)), dtype=np.int64)
+        self.cell_of = np.empty(n, dtype=np.int64)
+        self.cell_start = np.empty(ncells + 1, dtype=np.int64)
+        self.cursor = np.empty(ncells, dtype=np.int64)
+        self.order = np.empty(n, dtype=np.int64)
+        self.count = np.zeros(n, dtype=np.int32)
+        self.index = np.zeros((n, width), dtype=np.int32)
+        self.builds = 0
+
+    def build(self, pos: np.ndarray) -> None:
+        """Rebuild the table for positions ``pos`` (n, dim) [m]."""
+        _bin(pos, self.lo, self.inv_cell, self.ncell, self.cell_of, self.cell_start,
+             self.order, self.cursor)
+        worst = _search(pos, self.lo, self.inv_cell, self.ncell, self.offsets,
+                        self.cell_start, self.order, self.radius ** 2, self.index, self.count)
+        if worst > self.index.shape[1]:  # rare: grow once, with head room, and redo
+            self.index = np.zeros((self.n, int(worst * 1.25) + 4), dtype=np.int32)
+            _search(pos, self.lo, self.inv_cell, self.ncell, self.offsets,
+                    self.cell_start, self.order, self.radius ** 2, self.index, self.count)
+        self.builds += 1
+
+    def fluid_order(self, n_fluid: int, out: np.ndarray) -> None:
+        """Write into ``out`` the fluid indices in cell order (valid after :meth:`build`)."""
+        _fluid_order(self.order, n_fluid, out)

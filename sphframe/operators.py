@@ -1,0 +1,237 @@
+"""The discrete SPH operators of the scheme (paper Eqs. 3, 5-7, 9, 11, 13), compiled with numba.
+
+Every operator evaluates target particles ``i`` in ``[i0, i1)`` against all their neighbours in
+the table ``(count, index)`` of :class:`sphframe.neighbours.NeighbourList`, at the positions
+``pos`` passed in, and writes into a preallocated ``out`` (nothing is allocated). ``kern`` is
+:attr:`sphframe.kernels.Kernel.tuple`. Conventions: ``r_ij = r_i - r_j``, ``grad_i W_ij``
+is the gradient with respect to ``r_i``; masses in kg (per metre in 2-D), densities kg/m^3.
+Each target is computed independently with a fixed neighbour order, so results do not depend on
+the number of threads.
+"""
+
+from __future__ import annotations
+
+from numba import njit, prange
+
+from .kernels import kernel_f, kernel_w
+
+
+@njit(cache=True, parallel=True)
+def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
+    """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
+    dim = pos.shape[1]
+    w0 = kernel_w(0.0, kern)
+    for i in prange(i0, i1):
+        s = mass[i] / rho[i] * w0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            s += mass[j] / rho[j] * kernel_w(r2 ** 0.5, kern)
+        out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
+    """``(1/rho grad A)_i = sum_j m_j (A_i/rho_i^2 + A_j/rho_j^2) grad_i W_ij`` (Eq. 5).
+
+    For A = pressure [Pa] the result is an acceleration times -1 [m/s^2]. Pairwise
+    antisymmetric, so the total momentum exchanged between particles is zero.
+    """
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        ai = a[i] / (rho[i] * rho[i])
+        for k in range(dim):
+            out[i, k] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * kernel_f(r2 ** 0.5, kern)
+            for k in range(dim):
+                out[i, k] += f * (pos[i, k] - pos[j, k])
+
+
+@njit(cache=True, parallel=True)
+def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
+    """``(grad v)_i[a, b] = d v_a / d x_b = sum_j (m_j/rho_j) (v_j - v_i)_a (grad_i W_ij)_b``
+    (the velocity gradient of Eq. 9) [1/s]; ``out`` has shape (n, dim, dim)."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        for a_ in range(dim):
+            for b in range(dim):
+                out[i, a_, b] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = mass[j] / rho[j] * kernel_f(r2 ** 0.5, kern)
+            for a_ in range(dim):
+                dv = v[j, a_] - v[i, a_]
+                for b in range(dim):
+                    out[i, a_, b] += f * dv * (pos[i, b] - pos[j, b])
+
+
+@njit(cache=True, parallel=True)
+def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
+    """``(1/rho div tau)_i = sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad_i W_ij`` (Eq. 11).
+
+    ``tau`` (n, dim, dim) [Pa]; ``out`` (n, dim) [m/s^2]. Pairwise antisymmetric for symmetric
+    tau, so it conserves momentum.
+    """
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        ri2 = 1.0 / (rho[i] * rho[i])
+        for k in range(dim):
+            out[i, k] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = mass[j] * kernel_f(r2 ** 0.5, kern)
+            rj2 = 1.0 / (rho[j] * rho[j])
+            for a_ in range(dim):
+                s = 0.0
+                for b in range(dim):
+                    s += (tau[i, a_, b] * ri2 + tau[j, a_, b] * rj2) * (pos[i, b] - pos[j, b])
+                out[i, a_] += f * s
+
+
+@njit(cache=True, parallel=True)
+def continuity_rate(pos, mass, v, count, index, kern, i0, i1, out):
+    """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) [kg/m^3/s]."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        s = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            dot = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+                dot += (v[i, k] - v[j, k]) * d
+            s += mass[j] * kernel_f(r2 ** 0.5, kern) * dot
+        out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, off):
+    """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.
+
+    With ``K_ij = 8 m_j (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + eta^2))`` (< 0),
+    writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
+    ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
+    """
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        sd = 0.0
+        so = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            rs = rho[i] + rho[j]
+            kij = 8.0 * mass[j] * kernel_f(r2 ** 0.5, kern) * r2 / (rs * rs * (r2 + eta2))
+            sd += kij
+            so += kij * a[j]
+        diag[i] = sd
+        off[i] = so
+
+
+@njit(cache=True, parallel=True)
+def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
+    """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        s = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            rs = rho[i] + rho[j]
+            s += 8.0 * mass[j] * kernel_f(r2 ** 0.5, kern) * r2 / (rs * rs * (r2 + eta2)) * (a[i] - a[j])
+        out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, out):
+    """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
+    ``[j0, j1)`` only (normally the fluid) [m/s]."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        for k in range(dim):
+            out[i, k] = v[i, k]
+        for n in range(count[i]):
+            j = index[i, n]
+            if j < j0 or j >= j1:
+                continue
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = eps * 2.0 * mass[j] / (rho[i] + rho[j]) * kernel_w(r2 ** 0.5, kern)
+            for k in range(dim):
+                out[i, k] += f * (v[j, k] - v[i, k])
+
+
+@njit(cache=True, parallel=True)
+def axpy(y, a, x, i0, i1):
+    """``y[i] += a x[i]`` for rows i in [i0, i1) (vectors or scalars)."""
+    yf = y.reshape(y.shape[0], -1)
+    xf = x.reshape(x.shape[0], -1)
+    for i in prange(i0, i1):
+        for k in range(yf.shape[1]):
+            yf[i, k] += a * xf[i, k]
+
+
+@njit(cache=True, parallel=True)
+def add_uniform(y, c, scale, i0, i1):
+    """``y[i, :] += scale * c`` for rows in [i0, i1) (e.g. gravity times dt)."""
+    for i in prange(i0, i1):
+        for k in range(y.shape[1]):
+            y[i, k] += scale * c[k]
+
+
+@njit(cache=True, parallel=True)
+def affine(out, c, a, x, i0, i1):
+    """``out[i] = c + a x[i]`` for scalars in [i0, i1)."""
+    for i in prange(i0, i1):
+        out[i] = c + a * x[i]
+
+
+@njit(cache=True, parallel=True)
+def strain_rate(grad, i0, i1, d_out, gamma_out):
+    """Strain-rate tensor ``D = (grad v + grad v^T)/2`` [1/s] and shear rate
+    ``gamma_dot = sqrt(2 D:D)`` [1/s] (so simple shear u = G y gives G)."""
+    dim = grad.shape[1]
+    for i in prange(i0, i1):
+        s = 0.0
+        for a_ in range(dim):
+            for b in range(dim):
+                d = 0.5 * (grad[i, a_, b] + grad[i, b, a_])
+                d_out[i, a_, b] = d
+                s += d * d
+        gamma_out[i] = (2.0 * s) ** 0.5
+
+
+@njit(cache=True, parallel=True)
+def viscous_stress(d, eta, i0, i1, tau_out):
+    """Generalized-Newtonian stress ``tau = 2 eta(gamma_dot) D`` [Pa] (Eq. 10)."""
+    dim = d.shape[1]
+    for i in prange(i0, i1):
+        for a_ in range(dim):
+            for b in range(dim):
+                tau_out[i, a_, b] = 2.0 * eta[i] * d[i, a_, b]
