@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Mapping
@@ -84,14 +86,23 @@ BLOCK_SCHEMA = {
 def read_toml(path) -> dict:
     """Parse a TOML case file; a missing file or a syntax error becomes a CaseError."""
     path = Path(path)
+    if path.is_dir():
+        raise CaseError(str(path), None, "is a folder, not a TOML case file")
     if not path.is_file():
-        raise CaseError(str(path), None, "no such case file")
+        where = path.parent if str(path.parent) not in ("", ".") else None
+        hint = (f" (the folder '{where}' does not exist either)"
+                if where is not None and not where.is_dir() else "")
+        raise CaseError(str(path), None, f"no such case file{hint}")
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise CaseError(str(path), None, f"not a UTF-8 text file: {e}") from None
+    except OSError as e:
+        raise CaseError(str(path), None, f"cannot read the case file: {e.strerror or e}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise CaseError(str(path), None, f"TOML syntax error: {e}") from None
-    except UnicodeDecodeError as e:
-        raise CaseError(str(path), None, f"not a text file: {e}") from None
 
 
 def parse_value(text: str):
@@ -102,22 +113,68 @@ def parse_value(text: str):
         return text
 
 
+_PART = re.compile(r"^([^\[\]]+)((?:\[\d+\])*)$")
+
+
+def split_key(dotted: str, src: str = "") -> list:
+    """``fluid.blocks[0].hi_m`` -> ``["fluid", "blocks", 0, "hi_m"]``."""
+    out: list = []
+    for part in dotted.split("."):
+        m = _PART.match(part.strip())
+        if not m:
+            raise CaseError(src, dotted, "malformed dotted key: expected names separated by '.', "
+                                         "with optional list indices, e.g. fluid.blocks[0].hi_m")
+        out.append(m.group(1))
+        out.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return out
+
+
 def apply_overrides(raw: dict, overrides: Mapping[str, Any], src: str) -> dict:
-    """Set dotted keys (``output.interval_s``) in a copy of ``raw``."""
+    """Set dotted keys (``output.interval_s``, ``fluid.blocks[0].hi_m``) in a copy of ``raw``.
+
+    A value of ``None`` removes the key.
+    """
     out = copy.deepcopy(raw)
     for dotted, value in overrides.items():
-        parts = dotted.split(".")
-        if not all(parts):
-            raise CaseError(src, dotted, "malformed dotted key")
+        parts = split_key(dotted, src)
         if parts[0] not in SECTIONS:
             raise CaseError(src, dotted, f"unknown section '{parts[0]}'{suggest(parts[0], SECTIONS)};"
                                          f" sections: {', '.join(SECTIONS)}")
-        node = out
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise CaseError(src, dotted, f"'{p}' is not a table")
-        node[parts[-1]] = value
+        if len(parts) == 1 and value is not None and not isinstance(value, dict):
+            raise CaseError(src, dotted, f"value {value!r} has the wrong type: a section is a "
+                                         f"table; set one of its keys, e.g. {dotted}.<key>=...")
+        node: Any = out
+        path = ""
+        for p, nxt in zip(parts[:-1], parts[1:]):
+            path = f"{path}[{p}]" if isinstance(p, int) else (f"{path}.{p}" if path else p)
+            if isinstance(p, int):
+                if not isinstance(node, list) or p >= len(node):
+                    n = len(node) if isinstance(node, list) else 0
+                    raise CaseError(src, dotted, f"index {p} is out of range: '{path[:path.rindex('[')]}'"
+                                                 f" has {n} entries")
+                child = node[p]
+            else:
+                if p not in node or node[p] is None:
+                    if isinstance(nxt, int):
+                        raise CaseError(src, dotted, f"'{path}' is not set, so it has no entry "
+                                                     f"[{nxt}]: set the whole list instead")
+                    node[p] = {}
+                child = node[p]
+            if isinstance(nxt, int) and not isinstance(child, list):
+                raise CaseError(src, dotted, f"'{path}' is not a list")
+            if not isinstance(nxt, int) and not isinstance(child, dict):
+                raise CaseError(src, dotted, f"'{path}' is not a table")
+            node = child
+        last = parts[-1]
+        if isinstance(last, int):
+            if last >= len(node):
+                raise CaseError(src, dotted, f"index {last} is out of range: '{path}' has "
+                                             f"{len(node)} entries")
+        if value is None:           # the Python API's way to remove a key (TOML has no null)
+            if isinstance(node, dict):
+                node.pop(last, None)
+            continue
+        node[last] = value
     return out
 
 
@@ -146,33 +203,93 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     for name in ("case", "time", "physics", "fluid", "output", "run"):
         case[name] = _validate_section(raw, name, CORE_SCHEMA[name], src, dim)
     case["fluid"]["blocks"] = _validate_blocks(case["fluid"]["blocks"], src, dim)
+    _check_threads(case, src)
+    _check_fluid_count(case, src)
 
     ops = plugins.operators
     case["scheme"] = _validate_section(raw, "scheme", CORE_SCHEMA["scheme"], src, dim,
                                        {"steps": ops.names()})
     if not case["scheme"]["steps"]:
         raise CaseError(src, "scheme.steps", "empty: list at least one step operator")
-    case["steps"] = _plugin_tables(raw, "steps", ops, src, dim, case["scheme"]["steps"])
+    case["steps"] = _plugin_tables(raw, "steps", ops, src, dim, case["scheme"]["steps"], plugins)
 
     if "rheology" in raw:
         laws = plugins.rheology
-        law_name = (raw["rheology"] or {}).get("law", REQUIRED)
+        table = raw["rheology"]
+        if table is not None and not isinstance(table, dict):
+            raise CaseError(src, "rheology", f"value {table!r} has the wrong type: expected a "
+                                             "table ([rheology] with law = \"...\")")
+        law_name = (table or {}).get("law", REQUIRED)
         head = _validate_section({"rheology": {"law": law_name}}, "rheology",
                                  CORE_SCHEMA["rheology"], src, dim, {"law": laws.names()})
         spec = {**CORE_SCHEMA["rheology"], **laws.get(head["law"]).params}
         case["rheology"] = _validate_section(raw, "rheology", spec, src, dim,
                                              {"law": laws.names()})
-    case["boundaries"] = _plugin_tables(raw, "boundaries", plugins.boundaries, src, dim, None)
-    for w in case["output"]["writers"]:
-        if w not in plugins.writers:
-            raise CaseError(src, "output.writers", f"unknown writer {w!r}"
-                            f"{suggest(w, plugins.writers.names())}; known: "
-                            f"{', '.join(plugins.writers.names())}")
-    case["writers"] = _plugin_tables(raw, "writers", plugins.writers, src, dim,
-                                     case["output"]["writers"])
+    case["boundaries"] = _plugin_tables(raw, "boundaries", plugins.boundaries, src, dim, None,
+                                        plugins)
+    writers = plugins.writers
+    seen = set()
+    for n, w in enumerate(case["output"]["writers"]):
+        if w not in writers:
+            raise CaseError(src, f"output.writers[{n}]", f"unknown writer {w!r}"
+                            f"{suggest(w, writers.names())}; {_known(writers, plugins)}")
+        if w in seen:
+            raise CaseError(src, f"output.writers[{n}]", f"writer {w!r} is listed twice")
+        seen.add(w)
+    case["writers"] = _plugin_tables(raw, "writers", writers, src, dim,
+                                     case["output"]["writers"], plugins)
     if not case["output"]["dir"]:
         case["output"]["dir"] = str(Path("results") / case["case"]["name"])
     return case
+
+
+def _known(registry, plugins) -> str:
+    """'known: a, b' plus a hint when plugins were disabled."""
+    names = registry.names()
+    text = f"known: {', '.join(names)}" if names else f"no {registry.what} is registered"
+    disabled = getattr(plugins, "disabled", None)
+    if disabled:
+        text += f" (plugins disabled by $SPHFRAME_DISABLE_PLUGINS: {', '.join(disabled)})"
+    return text
+
+
+def _check_threads(case, src):
+    import numba
+    n, most = case["run"]["threads"], numba.config.NUMBA_NUM_THREADS
+    if n > most:
+        raise CaseError(src, "run.threads", f"value {n} is out of range: numba can use at most "
+                                            f"{most} threads here (0 = all)")
+
+
+def memory_limit_bytes(case) -> float:
+    """The memory a case may use: ``run.memory_limit_gib``, or 80 % of the machine's RAM."""
+    limit = case["run"]["memory_limit_gib"] * 2 ** 30
+    if not limit:
+        limit = 0.8 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    return limit
+
+
+def _check_fluid_count(case, src):
+    """Refuse absurdly fine spacings early, in floating point (no integer overflow): the fluid
+    blocks alone must fit in memory. The scheduler's check then adds the boundaries."""
+    from .scheduler import BYTES_PER_PARTICLE
+    dx = case["particles"]["dx_m"]
+    n = 0.0
+    for b in case["fluid"]["blocks"]:
+        per_block = 1.0
+        for lo, hi in zip(b["lo_m"], b["hi_m"]):
+            per_block *= max(1.0, (hi - lo) / dx)
+        n += per_block
+    need, limit = n * BYTES_PER_PARTICLE, memory_limit_bytes(case)
+    if not need <= limit:
+        if math.isfinite(need):
+            count = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"
+            gib = f"{need / 2**30:,.1f}" if need < 1e18 else f"{need / 2**30:.3g}"
+            what = f"about {count} fluid particles needing about {gib} GiB"
+        else:
+            what = "more fluid particles than can be counted"
+        raise CaseError(src, "particles.dx_m", f"value {dx!r} gives {what}; this machine allows "
+                                               f"{limit / 2**30:.1f} GiB: use a larger dx_m")
 
 
 def _validate_blocks(blocks, src, dim):
@@ -190,19 +307,24 @@ def _validate_blocks(blocks, src, dim):
     return out
 
 
-def _plugin_tables(raw, section, registry, src, dim, allowed_names):
+def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None):
     """Validate ``[section.<name>]`` tables against the registered classes' ``params``."""
-    tables = raw.get(section) or {}
+    tables = raw.get(section)
+    if tables is None:
+        tables = {}
     if not isinstance(tables, dict):
-        raise CaseError(src, section, f"expected a table of tables, got {tables!r}")
+        raise CaseError(src, section, f"value {tables!r} has the wrong type: expected a table of "
+                                      f"tables ([{section}.<name>])")
     names = allowed_names if allowed_names is not None else list(tables)
     for name in tables:
         if name not in registry:
-            raise CaseError(src, f"{section}.{name}", f"unknown {registry.kind[:-1] if registry.kind.endswith('s') else registry.kind} "
-                            f"{suggest(name, registry.names())}; known: {', '.join(registry.names())}")
+            raise CaseError(src, f"{section}.{name}", f"unknown {registry.what} {name!r}"
+                            f"{suggest(name, registry.names())}; {_known(registry, plugins)}")
         if allowed_names is not None and name not in allowed_names:
+            listed = "scheme.steps" if section == "steps" else "output.writers"
             raise CaseError(src, f"{section}.{name}", f"parameters for '{name}', which is not "
-                            f"used (not listed in {'scheme.steps' if section == 'steps' else 'output.writers'})")
+                            f"used: it is not listed in {listed} "
+                            f"({', '.join(allowed_names) or 'empty'})")
     out = {}
     for name in names:
         cls = registry.get(name)
@@ -212,37 +334,73 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names):
 
 
 # ---------------------------------------------------------------- writing the resolved case
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
+            "\r": "\\r"}
+
+
+def _toml_key(k) -> str:
+    k = str(k)
+    return k if _BARE_KEY.match(k) else _toml_str(k)
+
+
+def _toml_str(v: str) -> str:
+    out = []
+    for ch in v:
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, (int,)):
+    if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf") if v == v else "nan"
+        if v != v:
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_str(v)
+    if isinstance(v, Path):
+        return _toml_str(str(v))
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+        items = [f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None]
+        return "{ " + ", ".join(items) + " }" if items else "{}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
 def to_toml(case: dict) -> str:
-    """Serialise a resolved case (tables of scalars, lists and inline tables) as TOML."""
+    """Serialise a resolved case (tables of scalars, lists and inline tables) as TOML.
+
+    Keys whose value is ``None`` (a parameter left unset) are left out: reading the file back
+    gives the same resolved case.
+    """
     lines = ["# Resolved case: every default filled in. Re-run it with `sphframe run <this file>`.",
              ""]
 
-    def emit(prefix, table):
-        scalars = {k: v for k, v in table.items() if not isinstance(v, dict) or prefix == ""}
-        subs = {k: v for k, v in table.items() if isinstance(v, dict) and prefix != ""}
-        if prefix:
-            lines.append(f"[{prefix}]")
+    def emit(header, table):
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict) and v is not None}
+        subs = {k: v for k, v in table.items() if isinstance(v, dict)}
+        if header:
+            lines.append(f"[{header}]")
             for k, v in scalars.items():
-                lines.append(f"{k} = {_toml_value(v)}")
+                lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
             lines.append("")
-        for k, v in (subs if prefix else table).items():
-            emit(f"{prefix}.{k}" if prefix else k, v)
+        for k, v in subs.items():
+            emit(f"{header}.{_toml_key(k)}" if header else _toml_key(k), v)
 
+    top = {k: v for k, v in case.items() if not isinstance(v, dict)}
+    if top:
+        raise TypeError(f"a resolved case holds only tables; got {', '.join(map(str, top))}")
     emit("", case)
     return "\n".join(lines) + "\n"

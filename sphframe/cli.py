@@ -21,23 +21,34 @@ def _overrides(args) -> dict:
         if v is not None:
             out[key] = v
     for item in args.set or []:
-        if "=" not in item:
-            raise CaseError("--set", item, "expected KEY=VALUE, e.g. output.interval_s=0.02")
-        k, v = item.split("=", 1)
+        k, eq, v = item.partition("=")
+        if not eq or not k.strip():
+            raise CaseError("--set", None, f"{item!r} is not KEY=VALUE, e.g. "
+                                           "--set output.interval_s=0.02")
         out[k.strip()] = parse_value(v.strip())
     return out
 
 
 def cmd_run(args) -> int:
-    from .api import prepare
+    from .api import make_output_dir, prepare
     sim = prepare(args.case, _overrides(args))
+    make_output_dir(sim)
     print(f"sphframe: {sim.source}: {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
           f"dt = {sim.dt:g} s, to t = {sim.case['time']['end_s']:g} s -> {sim.out_dir}",
           file=sys.stderr)
-    s = sim.run()
+    try:
+        s = sim.run()
+    except RunAborted as e:
+        kept = ("frames written so far are kept, the last good state is "
+                f"{sim.out_dir / 'frames' / 'particles_last_good.vtu'}"
+                if "vtu" in sim.case["output"]["writers"] else
+                f"summary.json and run.log are in {sim.out_dir}")
+        print(f"sphframe: {e}; {kept}", file=sys.stderr)
+        return 1
+    where = (f"; open {sim.out_dir / 'particles.pvd'} in ParaView"
+             if "vtu" in sim.case["output"]["writers"] else f"; results in {sim.out_dir}")
     print(f"sphframe: done: {s['steps']} steps in {s['wall_s']:.1f} s "
-          f"({s['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s); "
-          f"open {sim.out_dir / 'particles.pvd'} in ParaView", file=sys.stderr)
+          f"({s['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s){where}", file=sys.stderr)
     return 0
 
 
@@ -46,15 +57,24 @@ def cmd_cases(args) -> int:
     reg = Plugins().cases
     width = max((len(n) for n in reg.names()), default=4)
     for e in reg.entries():
-        print(f"{e.name:<{width}}  {e.doc}")
+        print(f"{e.name:<{width}}  {e.doc}".rstrip())
     return 0
 
 
 def cmd_plugins(args) -> int:
     from .plugins import Plugins
-    rows = Plugins().describe()
+    pl = Plugins()
+    rows = pl.describe()
+    if not rows:
+        print("no plugins loaded", file=sys.stderr)
+        return 0
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    w2 = max(len(r[2]) for r in rows)
     for plugin, kind, name, doc in rows:
-        print(f"{plugin:<12} {kind:<11} {name:<20} {doc}")
+        print(f"{plugin:<{w0}}  {kind:<{w1}}  {name:<{w2}}  {doc}".rstrip())
+    if pl.disabled:
+        print(f"(disabled by $SPHFRAME_DISABLE_PLUGINS: {', '.join(pl.disabled)})")
     return 0
 
 

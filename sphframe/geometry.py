@@ -35,3 +35,18 @@ def fluid_block(lo, hi, dx: float, rho0: float, gravity, hydrostatic: bool) -> d
         pressure = rho0 * max(0.0, -float(gravity[-1])) * (hi[-1] - pos[:, -1])
     return {"kind": FLUID, "position": pos, "mass": np.full(len(pos), rho0 * dx ** dim),
             "density": np.full(len(pos), rho0), "pressure": pressure}
+
+
+def extend_hydrostatic(particles, rho0: float, gravity) -> None:
+    """Give every boundary particle the pressure of its nearest fluid particle plus the
+    hydrostatic difference, ``P = max(0, P_f + rho0 g . (r - r_f))`` [Pa], so a resting fluid
+    starts in balance with its walls."""
+    from scipy.spatial import cKDTree
+
+    nf = particles.n_fluid
+    if nf == 0 or nf == particles.n:
+        return
+    pos = particles.position
+    _, near = cKDTree(pos[:nf]).query(pos[nf:])
+    p = particles.pressure
+    p[nf:] = np.maximum(0.0, p[near] + rho0 * (pos[nf:] - pos[near]) @ np.asarray(gravity, float))

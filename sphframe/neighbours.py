@@ -17,12 +17,12 @@ from numba import njit, prange
 
 @njit(cache=True, inline="always")
 def _cell_coord(x, lo, inv_cell, n):
-    c = int(math.floor((x - lo) * inv_cell)) if x == x else 0
-    if c < 0:
+    f = (x - lo) * inv_cell
+    if not f >= 0.0:  # also NaN
         return 0
-    if c >= n:
+    if f >= n:
         return n - 1
-    return c
+    return int(f)
 
 
 @njit(cache=True)
@@ -103,7 +103,9 @@ class NeighbourList:
         self.dim, self.n, self.radius = dim, n, float(radius)
         self.lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
-        self.inv_cell = 1.0 / self.radius
+        # cells a hair larger than the radius: rounding in floor() can never put two points
+        # closer than the radius two cells apart
+        self.inv_cell = (1.0 - 1e-9) / self.radius
         self.ncell = np.maximum(1, np.ceil((hi - self.lo) * self.inv_cell).astype(np.int64) + 1)
         ncells = int(np.prod(self.ncell))
         self.offsets = np.array(list(itertools.product((-1, 0, 1), repeat=dim)), dtype=np.int64)

@@ -235,3 +235,23 @@ def viscous_stress(d, eta, i0, i1, tau_out):
         for a_ in range(dim):
             for b in range(dim):
                 tau_out[i, a_, b] = 2.0 * eta[i] * d[i, a_, b]
+
+
+@njit(cache=True, parallel=True)
+def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
+    """Gradient of the kernel sum, ``grad C_i = sum_j (m_j/rho_j) grad_i W_ij`` [1/m]: zero in
+    a uniform particle arrangement, pointing towards denser regions (used by particle shifting
+    and free-surface normals)."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        for k in range(dim):
+            out[i, k] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = mass[j] / rho[j] * kernel_f(r2 ** 0.5, kern)
+            for k in range(dim):
+                out[i, k] += f * (pos[i, k] - pos[j, k])

@@ -7,7 +7,9 @@ keys, wrong types and out-of-range values are rejected with a message naming the
 
 from __future__ import annotations
 
+import copy
 import difflib
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -50,8 +52,8 @@ class Param:
             parts.append(f">= {self.ge:g}")
         if self.le is not None:
             parts.append(f"<= {self.le:g}")
-        if self.choices:
-            parts.append("one of " + ", ".join(repr(c) for c in self.choices))
+        if self.choices is not None:
+            parts.append("one of " + (", ".join(repr(c) for c in self.choices) or "(none registered)"))
         return " ".join(parts)
 
 
@@ -61,7 +63,16 @@ def suggest(name: str, valid) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
+def _bounds(p: Param) -> str:
+    return " and ".join(f"{op} {v:g}" for op, v in ((">", p.gt), (">=", p.ge), ("<=", p.le))
+                        if v is not None)
+
+
 def _check_number(value, p: Param, src: str, key: str):
+    if value != value or value in (math.inf, -math.inf):
+        bounds = _bounds(p)
+        raise CaseError(src, key, f"value {value!r} is not allowed: must be a finite number"
+                                  f"{' ' + bounds if bounds else ''}")
     bad = None
     if p.gt is not None and not value > p.gt:
         bad = f"> {p.gt:g}"
@@ -69,8 +80,8 @@ def _check_number(value, p: Param, src: str, key: str):
         bad = f">= {p.ge:g}"
     elif p.le is not None and not value <= p.le:
         bad = f"<= {p.le:g}"
-    if bad or value != value:
-        raise CaseError(src, key, f"value {value!r} is out of range: must be {bad or 'a finite number'}")
+    if bad:
+        raise CaseError(src, key, f"value {value!r} is out of range: must be {bad}")
 
 
 def coerce(value, p: Param, src: str, key: str, dim: int | None = None):
@@ -79,7 +90,10 @@ def coerce(value, p: Param, src: str, key: str, dim: int | None = None):
     if p.kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise CaseError(src, key, f"value {value!r} has the wrong type: expected {allowed}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise CaseError(src, key, f"value {value!r} is too large: expected {allowed}") from None
         _check_number(value, p, src, key)
     elif p.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -91,7 +105,10 @@ def coerce(value, p: Param, src: str, key: str, dim: int | None = None):
     elif p.kind is str:
         if not isinstance(value, str):
             raise CaseError(src, key, f"value {value!r} has the wrong type: expected {allowed}")
-        if p.choices and value not in p.choices:
+        if p.choices is not None and value not in p.choices:
+            if not p.choices:
+                raise CaseError(src, key, f"value {value!r} is not allowed: none are registered "
+                                          "(is a plugin missing or disabled? see `sphframe plugins`)")
             raise CaseError(src, key, f"value {value!r} is not allowed{suggest(value, p.choices)}: "
                                       f"must be one of {', '.join(map(repr, p.choices))}")
     elif p.kind is list:
@@ -108,6 +125,11 @@ def coerce(value, p: Param, src: str, key: str, dim: int | None = None):
     return value
 
 
+def _fresh(default):
+    """A default value the caller may modify (lists and tables are copied)."""
+    return copy.deepcopy(default) if isinstance(default, (list, dict)) else default
+
+
 def validate(table: Mapping | None, spec: Mapping[str, Param], src: str, prefix: str,
              dim: int | None = None, choices: Mapping[str, tuple] | None = None) -> dict:
     """Validate a case-file table against ``spec``; return it with defaults filled in.
@@ -115,9 +137,12 @@ def validate(table: Mapping | None, spec: Mapping[str, Param], src: str, prefix:
     ``prefix`` is the dotted path of the table (for messages); ``choices`` supplies allowed
     values known only at run time (registry names) per key.
     """
-    table = dict(table or {})
-    if not isinstance(table, dict):
-        raise CaseError(src, prefix, f"expected a table, got {table!r}")
+    if table is None:
+        table = {}
+    if not isinstance(table, Mapping):
+        raise CaseError(src, prefix, f"value {table!r} has the wrong type: expected a table "
+                                     f"([{prefix}] or {prefix} = {{ ... }})")
+    table = dict(table)
     out = {}
     for name in table:
         if name not in spec:
@@ -128,5 +153,6 @@ def validate(table: Mapping | None, spec: Mapping[str, Param], src: str, prefix:
         if choices and name in choices:
             p = Param(**{**p.__dict__, "choices": tuple(choices[name])})
         key = f"{prefix}.{name}" if prefix else name
-        out[name] = coerce(table[name], p, src, key, dim) if name in table else p.default
+        out[name] = (coerce(table[name], p, src, key, dim) if name in table
+                     else _fresh(p.default))
     return out

@@ -96,6 +96,8 @@ class Simulation:
         self.particles = p = concatenate(dim, blocks)
         for b, bb in zip(bounds, owned):
             b.setup(p, [blk["_start"] for blk in bb])
+        if fl["initial_pressure"] == "hydrostatic":
+            geometry.extend_hydrostatic(p, fl["rho0_kg_m3"], self.ctx.gravity_m_s2)
 
         self.ops = self._build_pipeline()
         self.dt = case["time"]["dt_s"]
@@ -113,6 +115,7 @@ class Simulation:
                         for w in case["output"]["writers"]]
         self.setup_s = time.perf_counter() - t0
         self.stats = {}
+        self.corrected = 0
 
     # ------------------------------------------------------------------ set-up helpers
     def _check_size(self, bounds):
@@ -223,7 +226,6 @@ class Simulation:
         n_steps = max(0, int(math.ceil(t_end / self.dt - 1e-9)))
         if case["run"]["max_steps"]:
             n_steps = min(n_steps, case["run"]["max_steps"])
-        self.corrected = 0
         self.plugins.hook.sphframe_run_start(sim=self)
         self._check()
         for w in self.writers:

@@ -11,7 +11,7 @@ Registered through the ``sphframe`` entry-point group; uses only sphframe's publ
 from sphframe import hookimpl
 
 from .steps import (BodyForce, Continuity, MoveFinal, MoveIntermediate, PressureCorrection,
-                    PressureExplicit, Viscosity, XSPH)
+                    PressureExplicit, Shifting, Viscosity, XSPH)
 
 OPERATORS = {
     "body_force": BodyForce,
@@ -22,6 +22,7 @@ OPERATORS = {
     "pressure_correction": PressureCorrection,
     "xsph": XSPH,
     "move_final": MoveFinal,
+    "shifting": Shifting,
 }
 
 

@@ -245,3 +245,48 @@ class MoveFinal(Operator):
         a, b = _fluid(p)
         _central(p.position, p.position_n, p["velocity_xsph"], p.velocity_n, dt, a, b)
         return p
+
+
+@njit(cache=True, parallel=True)
+def _shift(pos, vel, grad_c, surface, coeff, u_min, dt, cap, i0, i1):
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        if surface[i] > 0.5:
+            continue
+        v2 = 0.0
+        g2 = 0.0
+        for k in range(dim):
+            v2 += vel[i, k] * vel[i, k]
+            g2 += grad_c[i, k] * grad_c[i, k]
+        d = coeff * max(v2 ** 0.5, u_min) * dt
+        s = d * g2 ** 0.5
+        scale = d if s <= cap else cap / g2 ** 0.5
+        for k in range(dim):
+            pos[i, k] -= scale * grad_c[i, k]
+
+
+class Shifting(Operator):
+    """Particle shifting (Lind et al. 2012): dr_i = -D grad C_i with D = A h max(|v_i|, u_min) dt,
+    which keeps the particle distribution uniform; free-surface particles are not shifted, and
+    no shift exceeds ``max_shift_over_dx`` dx. Not part of the paper's scheme: add it to
+    ``scheme.steps`` after ``move_final`` to use it."""
+
+    params = {
+        "A": Param(2.0, "dimensionless shifting coefficient (Lind et al. 2012: 2)", ge=0.0),
+        "u_min_m_s": Param(0.0, "velocity floor in D, so a fluid at rest is still regularised",
+                           ge=0.0),
+        "max_shift_over_dx": Param(0.1, "largest shift per step, over dx", gt=0.0),
+    }
+    reads = ("position", "mass", "density", "velocity", "free_surface")
+    writes = ("position",)
+
+    def setup(self, p):
+        self.grad = np.zeros((p.n, p.dim))
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        sph.kernel_sum_gradient(p.position, p.mass, p.density, nbrs.count, nbrs.index,
+                                self.ctx.kernel.tuple, a, b, self.grad)
+        _shift(p.position, p.velocity, self.grad, p["free_surface"], self.p["A"] * self.ctx.h_m,
+               self.p["u_min_m_s"], dt, self.p["max_shift_over_dx"] * self.ctx.dx_m, a, b)
+        return p

@@ -71,6 +71,9 @@ class Tank(Boundary):
         "layers": Param(3, "particle layers in the wall: 1 wall layer + (layers - 1) dummies; "
                            "they must fill the kernel support", int, ge=1),
         "closed_top": Param(False, "put a lid on the tank", bool),
+        "dummy_pressure": Param("hydrostatic", "how a dummy particle's pressure follows its "
+                                "nearest wall particle: 'hydrostatic' adds rho0 g . (r_d - r_w), "
+                                "'copy' takes it unchanged", str, choices=("hydrostatic", "copy")),
         "safeguard": Param(True, "put back fluid particles found beyond a wall surface "
                                  "(counted in summary.json as wall_corrections)", bool),
     }
@@ -135,6 +138,8 @@ class Tank(Boundary):
         _, nearest = cKDTree(pos[self.walls]).query(pos[self.dummies])
         self.parents = self.walls[nearest]
         self.offset_dot_g = (pos[self.dummies] - pos[self.parents]) @ self.ctx.gravity_m_s2
+        if self.p["dummy_pressure"] == "copy":
+            self.offset_dot_g[:] = 0.0
         self.n_fluid = particles.n_fluid
 
     def update_pressure(self, particles):

@@ -1,0 +1,203 @@
+"""Cell-linked-list neighbour search against brute force."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from helpers_lattice import build_table, mismatches, square_lattice, table_sets
+from sphframe.neighbours import NeighbourList
+
+
+def assert_exact(nl, pos, radius, rows=None):
+    bad = mismatches(nl, pos, radius, rows)
+    assert not bad, f"{len(bad)} rows differ from brute force, first (i, missing, extra): {bad[:3]}"
+
+
+def test_random_points_in_box_2d():
+    rng = np.random.default_rng(1)
+    pos = rng.uniform(0.0, 1.0, (600, 2))
+    nl = build_table(pos, 0.08, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    assert nl.count.sum() > 0
+    assert_exact(nl, pos, 0.08)
+
+
+def test_random_points_in_box_3d():
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(-0.5, 0.5, (500, 3))
+    nl = build_table(pos, 0.15, lo=(-0.5,) * 3, hi=(0.5,) * 3)
+    assert nl.count.max() > 3
+    assert_exact(nl, pos, 0.15)
+
+
+@pytest.mark.parametrize("radius_over_dx", (1.0, 2.0, 2.6))
+def test_regular_lattice_with_points_on_cell_boundaries(radius_over_dx):
+    # lo = 0 and spacing dx = radius / k put whole rows of points exactly on cell faces, and
+    # many pairs exactly at distance = radius (which must be excluded: strict '<')
+    dx = 0.05
+    pos = square_lattice(20, dx, offset=0.0)
+    radius = radius_over_dx * dx
+    nl = build_table(pos, radius, lo=(0.0, 0.0), hi=(20 * dx, 20 * dx))
+    assert_exact(nl, pos, radius)
+
+
+def test_regular_lattice_counts_match_geometry():
+    # an independent check of the brute force itself: interior lattice points with radius 2.6 dx
+    # have exactly the lattice points with 0 < |k|^2 < 6.76: 20 of them
+    dx = 0.1
+    pos = square_lattice(15, dx)
+    nl = build_table(pos, 2.6 * dx, lo=(0.0, 0.0), hi=(1.5, 1.5))
+    inner = np.all((pos > 0.3) & (pos < 1.2), axis=1)
+    assert inner.any()
+    assert np.all(nl.count[inner] == 20)
+
+
+def test_pair_just_inside_radius_across_two_cell_faces_is_found():
+    # Cell size == search radius with no margin: x_i = 0.7999999999999999 (= 0.1 + 0.7, as a
+    # cumulative lattice produces) lands in cell 7, x_j = 0.8999999999999999 rounds to
+    # (x_j - lo) * inv_cell == 9.0, i.e. cell 9, two cells away, although
+    # (x_j - x_i)^2 = 0.09999999999999998^2 < radius^2 = 0.01. The search only visits
+    # adjacent cells, so the pair is dropped.
+    radius = 0.1
+    pos = np.array([[0.7999999999999999, 0.05], [0.8999999999999999, 0.05]])
+    d = pos[1] - pos[0]
+    assert d[0] * d[0] + d[1] * d[1] < radius * radius  # the pair is within the radius
+    nl = build_table(pos, radius, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    assert nl.count.tolist() == [1, 1], (
+        f"pair at distance {d[0]!r} < radius {radius} not found; cells {nl.cell_of.tolist()}")
+
+
+def test_cumulative_lattice_is_exact():
+    # the same failure in a natural setting: a lattice whose coordinates are built by repeated
+    # addition of dx (np.cumsum) and searched with radius = dx
+    dx = 0.1
+    g = np.cumsum(np.full(10, dx))
+    x, y = np.meshgrid(g, g, indexing="ij")
+    pos = np.ascontiguousarray(np.stack([x.ravel(), y.ravel()], axis=1))
+    nl = build_table(pos, dx, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    assert_exact(nl, pos, dx)
+
+
+def test_clustered_points_many_per_cell():
+    # 200 points in a region far smaller than a cell, plus a sparse background: the cell walk
+    # must cope with very uneven occupancy (and the cluster overflows the initial width)
+    rng = np.random.default_rng(3)
+    cluster = 0.42 + 0.01 * rng.random((200, 2))
+    background = rng.uniform(0.0, 1.0, (150, 2))
+    pos = np.ascontiguousarray(np.vstack([background, cluster]))
+    nl = build_table(pos, 0.1, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    assert nl.count.max() >= 199
+    assert_exact(nl, pos, 0.1)
+
+
+def test_table_grows_past_initial_width_and_stays_exact():
+    rng = np.random.default_rng(4)
+    sparse = rng.uniform(0.0, 1.0, (300, 2))
+    nl = NeighbourList(2, 300, 0.05, (0.0, 0.0), (1.0, 1.0))
+    assert nl.index.shape[1] == 48
+    nl.build(sparse)
+    assert nl.index.shape[1] == 48  # no growth needed
+    assert_exact(nl, sparse, 0.05)
+
+    dense = 0.5 + 0.02 * rng.random((300, 2))  # every point sees the other 299
+    nl.build(dense)
+    assert nl.index.shape[1] >= 299
+    assert np.all(nl.count == 299)
+    assert_exact(nl, dense, 0.05)
+
+    nl.build(sparse)  # back to sparse: stale wide table must not leak old entries
+    assert_exact(nl, sparse, 0.05)
+    assert nl.builds == 3
+
+
+def test_rebuild_after_motion_is_exact():
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0.0, 1.0, (400, 2))
+    nl = build_table(pos, 0.07, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    pos2 = np.clip(pos + rng.normal(0.0, 0.05, pos.shape), 0.0, 1.0)
+    nl.build(pos2)
+    assert_exact(nl, pos2, 0.07)
+
+
+def test_points_near_and_beyond_grid_edges():
+    # grid [0, 1]^2; some points straddle the faces, some are far outside (binned into the edge
+    # cells), and a few outside points are close to each other or to in-grid points
+    rng = np.random.default_rng(6)
+    radius = 0.1
+    inside = rng.uniform(0.0, 1.0, (300, 2))
+    faces = np.vstack([
+        np.c_[rng.uniform(-0.05, 0.05, 40), rng.uniform(0, 1, 40)],
+        np.c_[rng.uniform(0.95, 1.05, 40), rng.uniform(0, 1, 40)],
+        np.c_[rng.uniform(0, 1, 40), rng.uniform(-0.05, 0.05, 40)],
+        np.c_[rng.uniform(0, 1, 40), rng.uniform(0.95, 1.05, 40)],
+        # the band past the last cell (ncell = ceil((hi - lo) / radius) + 1 reaches 1.1)
+        np.c_[rng.uniform(1.05, 1.3, 40), rng.uniform(0, 1, 40)],
+        np.c_[rng.uniform(0, 1, 40), rng.uniform(1.05, 1.3, 40)],
+        np.c_[rng.uniform(1.05, 1.3, 20), rng.uniform(1.05, 1.3, 20)],
+    ])
+    far = np.array([
+        [5.0, 0.5], [5.0, 0.55], [5.05, 0.5],      # a far-out cluster: mutual neighbours
+        [-3.0, -3.0], [-3.02, -3.01],              # beyond a corner
+        [1.0 + 0.5 * radius, 0.5],                 # just outside, next to in-grid points
+        [0.5, 40.0], [0.5, -40.0], [1e6, 1e6],
+    ])
+    pos = np.ascontiguousarray(np.vstack([inside, faces, far]))
+    nl = build_table(pos, radius, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    in_grid = np.flatnonzero(np.all((pos >= 0.0) & (pos <= 1.0), axis=1))
+    assert_exact(nl, pos, radius, rows=in_grid)
+    # clamping to edge cells never separates true neighbours, so outside rows are exact too
+    assert_exact(nl, pos, radius)
+    n0 = len(inside) + len(faces)
+    assert set(nl.index[n0, : nl.count[n0]]) == {n0 + 1, n0 + 2}
+
+
+def test_nan_position_gets_no_neighbours_and_does_not_disturb_others():
+    rng = np.random.default_rng(7)
+    pos = rng.uniform(0.0, 1.0, (200, 2))
+    pos[17] = np.nan
+    nl = build_table(pos, 0.1, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    assert nl.count[17] == 0
+    assert_exact(nl, pos, 0.1)
+
+
+def test_table_is_symmetric_and_has_no_self_or_duplicates():
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0.0, 1.0, (500, 2))
+    nl = build_table(pos, 0.09, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    sets = table_sets(nl)
+    for i in range(nl.n):
+        row = nl.index[i, : nl.count[i]]
+        assert len(set(row.tolist())) == len(row)
+        assert i not in sets[i]
+        for j in row:
+            assert i in sets[j]
+
+
+def test_fluid_order_is_a_permutation_in_cell_order():
+    rng = np.random.default_rng(9)
+    n, n_fluid = 400, 250
+    pos = rng.uniform(0.0, 1.0, (n, 2))
+    nl = build_table(pos, 0.1, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    out = np.full(n_fluid, -1, dtype=np.int64)
+    nl.fluid_order(n_fluid, out)
+    assert sorted(out.tolist()) == list(range(n_fluid))
+    cells = nl.cell_of[out]
+    assert np.all(np.diff(cells) >= 0)
+
+
+def test_build_does_not_depend_on_thread_count():
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has a single thread on this machine")
+    rng = np.random.default_rng(10)
+    pos = rng.uniform(0.0, 1.0, (800, 2))
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        a = build_table(pos, 0.06, lo=(0.0, 0.0), hi=(1.0, 1.0))
+        numba.set_num_threads(2)
+        b = build_table(pos, 0.06, lo=(0.0, 0.0), hi=(1.0, 1.0))
+    finally:
+        numba.set_num_threads(old)
+    np.testing.assert_array_equal(a.count, b.count)
+    np.testing.assert_array_equal(a.index, b.index)
