@@ -104,7 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="snapshots: particles at given times; front: surge front vs "
                         "Martin & Moyce; hydrostatic: pressure vs depth")
     p.add_argument("results", help="a results folder written by `sphframe run`")
-    p.add_argument("--times", type=float, nargs="*", help="snapshot times [s]")
+    p.add_argument("--times", type=float, nargs="*", metavar="T",
+                   help="snapshots: times [s] to show, each as the nearest frame "
+                        "(default: the first, middle and last frames)")
+    p.add_argument("--reference", metavar="CSV",
+                   help="front: measured points to overlay, columns T,Z ('#' starts a comment)")
+    p.add_argument("--dpi", type=int, default=150, help="resolution of the PNG (default 150)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     p.set_defaults(func=cmd_plot)
     return ap

@@ -135,6 +135,10 @@ class Boundary:
         """How many fluid particles are on the wrong side of this boundary now."""
         return 0
 
+    def diagnostics(self) -> dict:
+        """Numbers for ``summary.json`` under ``boundaries.<name>`` (e.g. leak counters)."""
+        return {}
+
 
 class BoundarySet:
     """All boundaries of a case, called in case-file order."""
@@ -155,6 +159,9 @@ class BoundarySet:
 
     def outside(self, particles) -> int:
         return sum(b.outside(particles) for b in self.items)
+
+    def diagnostics(self) -> dict:
+        return {b.name: b.diagnostics() for b in self.items}
 
     def interior(self):
         boxes = [b.interior() for b in self.items]

@@ -255,3 +255,21 @@ def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
             f = mass[j] / rho[j] * kernel_f(r2 ** 0.5, kern)
             for k in range(dim):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
+
+
+@njit(cache=True, parallel=True)
+def density_summation(pos, mass, count, index, kern, i0, i1, out):
+    """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
+    [kg/m^3]; deficient near a free surface, where neighbours are missing."""
+    dim = pos.shape[1]
+    w0 = kernel_w(0.0, kern)
+    for i in prange(i0, i1):
+        s = mass[i] * w0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            s += mass[j] * kernel_w(r2 ** 0.5, kern)
+        out[i] = s

@@ -301,6 +301,7 @@ class Simulation:
             "neighbour_builds": self.nbrs.builds,
             "fluid_outside_walls": int(self.boundaries.outside(p)),
             "wall_corrections": int(self.corrected),
+            "boundaries": self.boundaries.diagnostics(),
             "vmax_m_s": float(self.stats.get("vmax", 0.0)),
             "fluid_mass": float(p.mass[: p.n_fluid].sum()),
         }

@@ -104,7 +104,7 @@ def test_defaults_are_filled_in():
     case = sphframe.prepare(str(STILL)).case
     assert case["run"]["max_steps"] == 0
     assert case["particles"]["reorder_every"] == 25
-    assert case["steps"]["continuity"] == {"carry_density": False}
+    assert case["steps"]["continuity"]["carry_density"] is False
     assert case["boundaries"]["tank"]["origin_m"] == [0.0, 0.0]
     assert case["output"]["dir"] == str(Path("results") / "still_tank")
 

@@ -92,28 +92,52 @@ class MoveIntermediate(Operator):
         return p
 
 
+@njit(cache=True, parallel=True)
+def _relax_towards_lattice(rho, rho_sum, rho_ref, alpha, i0, i1):
+    for i in prange(i0, i1):
+        excess = rho_sum[i] - rho_ref
+        if excess > 0.0:
+            rho[i] += alpha * excess
+
+
 class Continuity(Operator):
     """Eq. 13 at r*: rho* = rho^n + dt sum_j m_j (v**_i - v**_j) . grad_i W(r*_ij).
 
     With ``carry_density = false`` (default) rho^n is taken as rho0 each step (the projection is
     meant to restore rho0); ``true`` carries rho* forward as the paper's wording suggests, which
-    was unstable in every test (see docs/method.md).
+    was unstable in every test (see docs/method.md). Because the reset forgets compression
+    accumulated over earlier steps, ``density_relaxation`` = alpha > 0 adds alpha times the
+    excess of the summation density over its value on the initial lattice (after Asai et al.
+    2012, one-sided so the deficient sums near a free surface add no tension).
     """
 
-    params = {"carry_density": Param(False, "use the previous rho* as rho^n (unstable)", bool)}
+    params = {
+        "carry_density": Param(False, "use the previous rho* as rho^n (unstable)", bool),
+        "density_relaxation": Param(0.0, "alpha: weight of the summation-density excess in rho*",
+                                    ge=0.0, le=1.0),
+    }
     reads = ("position", "velocity", "mass", "density")
     writes = ("density",)
 
     def setup(self, p):
         self.rate = np.zeros(p.n)
+        self.rho_sum = np.zeros(p.n)
+        self.rho_ref = self.ctx.rho0_kg_m3 * lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
 
     def __call__(self, p, nbrs, dt):
+        kern = self.ctx.kernel.tuple
         sph.continuity_rate(p.position, p.mass, p.velocity, nbrs.count, nbrs.index,
-                            self.ctx.kernel.tuple, 0, p.n, self.rate)
+                            kern, 0, p.n, self.rate)
         if self.p["carry_density"]:
             sph.axpy(p.density, dt, self.rate, 0, p.n)
         else:
             sph.affine(p.density, self.ctx.rho0_kg_m3, dt, self.rate, 0, p.n)
+        if self.p["density_relaxation"] > 0.0:
+            a, b = _fluid(p)
+            sph.density_summation(p.position, p.mass, nbrs.count, nbrs.index, kern, a, b,
+                                  self.rho_sum)
+            _relax_towards_lattice(p.density, self.rho_sum, self.rho_ref,
+                                   self.p["density_relaxation"], a, b)
         return p
 
 
@@ -155,7 +179,7 @@ class PressureExplicit(Operator):
 
     params = {
         "sweeps": Param(1, "Jacobi evaluations per step", int, ge=1),
-        "free_surface_threshold": Param(0.9, "kernel sum / interior value below which a fluid "
+        "free_surface_threshold": Param(0.95, "kernel sum / interior value below which a fluid "
                                              "particle is on the free surface (P = 0)", gt=0.0,
                                         le=1.0),
         "eta_over_h": Param(0.1, "regularisation eta of Eq. 7, over h", gt=0.0),

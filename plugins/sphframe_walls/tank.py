@@ -29,24 +29,30 @@ def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
 @njit(cache=True, parallel=True)
 def _push_back(pos, vel, n_fluid, lo, hi, closed_top, gap):
     """Fluid particles found beyond a wall surface are put back ``gap`` inside it and lose
-    their velocity component into the wall. Returns how many were moved."""
+    their velocity component into the wall. Returns (how many were moved, deepest
+    penetration beyond the wall surface [m])."""
     dim = pos.shape[1]
     total = 0
+    deepest = 0.0
     for i in prange(n_fluid):
         moved = 0
+        depth = 0.0
         for k in range(dim):
             if pos[i, k] < lo[k]:
+                depth = max(depth, lo[k] - pos[i, k])
                 pos[i, k] = lo[k] + gap
                 if vel[i, k] < 0.0:
                     vel[i, k] = 0.0
                 moved = 1
             elif pos[i, k] > hi[k] and (k < dim - 1 or closed_top):
+                depth = max(depth, pos[i, k] - hi[k])
                 pos[i, k] = hi[k] - gap
                 if vel[i, k] > 0.0:
                     vel[i, k] = 0.0
                 moved = 1
         total += moved
-    return total
+        deepest = max(deepest, depth)
+    return total, deepest
 
 
 @njit(cache=True)
@@ -71,7 +77,7 @@ class Tank(Boundary):
         "layers": Param(3, "particle layers in the wall: 1 wall layer + (layers - 1) dummies; "
                            "they must fill the kernel support", int, ge=1),
         "closed_top": Param(False, "put a lid on the tank", bool),
-        "dummy_pressure": Param("hydrostatic", "how a dummy particle's pressure follows its "
+        "dummy_pressure": Param("copy", "how a dummy particle's pressure follows its "
                                 "nearest wall particle: 'hydrostatic' adds rho0 g . (r_d - r_w), "
                                 "'copy' takes it unchanged", str, choices=("hydrostatic", "copy")),
         "safeguard": Param(True, "put back fluid particles found beyond a wall surface "
@@ -93,6 +99,8 @@ class Tank(Boundary):
                             f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
                             f" needs >= {need}")
         self._points = None
+        self.corrections = 0
+        self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
 
     def _lattice(self):
         if self._points is None:
@@ -149,8 +157,15 @@ class Tank(Boundary):
     def enforce(self, particles):
         if not self.p["safeguard"]:
             return 0
-        return int(_push_back(particles.position, particles.velocity, self.n_fluid, self.lo,
-                              self.hi, self.p["closed_top"], 0.05 * self.ctx.dx_m))
+        moved, depth = _push_back(particles.position, particles.velocity, self.n_fluid, self.lo,
+                                  self.hi, self.p["closed_top"], 0.05 * self.ctx.dx_m)
+        self.deepest_m = max(self.deepest_m, depth)
+        self.corrections += int(moved)
+        return int(moved)
+
+    def diagnostics(self):
+        return {"wall_corrections": self.corrections, "deepest_penetration_m": self.deepest_m,
+                "deepest_penetration_over_dx": self.deepest_m / self.ctx.dx_m}
 
     def outside(self, particles):
         return int(_count_outside(particles.position, self.n_fluid, self.lo, self.hi,
