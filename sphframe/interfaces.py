@@ -24,7 +24,8 @@ class Context:
     ``dx_m`` initial particle spacing [m]; ``h_m`` smoothing length [m]; ``rho0_kg_m3`` reference
     density; ``gravity_m_s2`` body force per unit mass (array of length dim) [m/s^2];
     ``rheology`` the selected :class:`RheologyLaw` (or None); ``boundaries`` the
-    :class:`BoundarySet`; ``case`` the resolved case dict; ``source`` the case file's name.
+    :class:`BoundarySet`; ``case`` the resolved case dict; ``source`` the case file's name;
+    ``t_s`` the simulated time at the start of the current step [s] (kept by the scheduler).
     """
 
     dim: int
@@ -39,6 +40,7 @@ class Context:
     boundaries: Any = None
     plugins: Any = None
     extras: dict = field(default_factory=dict)
+    t_s: float = 0.0
 
 
 class Operator:

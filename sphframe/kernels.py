@@ -55,6 +55,12 @@ def kernel_f(r, kern):
     return norm * dwdq / (h * r)
 
 
+@njit(cache=True)
+def _w_many(r, kern, out):
+    for i in range(r.shape[0]):
+        out[i] = kernel_w(r[i], kern)
+
+
 _NORMS = {
     # name: (code, {dim: normalisation * h^dim})
     "cubic_spline": (_CUBIC, {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}),
@@ -86,6 +92,12 @@ class Kernel:
         return (np.int64(code), float(self.h), float(norms[self.dim] / self.h ** self.dim))
 
     def w(self, r):
-        """W(r) for an array of distances [m] (vectorised helper for tests and set-up)."""
-        kern = self.tuple
-        return np.array([kernel_w(float(x), kern) for x in np.ravel(r)]).reshape(np.shape(r))
+        """W(r) [1/m^dim] for distances ``r`` [m] (scalar or array; for set-up and analysis)."""
+        return self.w_array(np.asarray(r, dtype=np.float64))
+
+    def w_array(self, r: np.ndarray) -> np.ndarray:
+        """W(r) for an array of distances [m], compiled (no Python loop over entries)."""
+        r = np.asarray(r, dtype=np.float64)
+        out = np.empty(r.size)
+        _w_many(np.ascontiguousarray(r).ravel(), self.tuple, out)
+        return out.reshape(r.shape)

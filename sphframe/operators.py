@@ -11,6 +11,8 @@ the number of threads.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit, prange
 
 from .kernels import kernel_f, kernel_w
@@ -29,7 +31,7 @@ def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            s += mass[j] / rho[j] * kernel_w(r2 ** 0.5, kern)
+            s += mass[j] / rho[j] * kernel_w(math.sqrt(r2), kern)
         out[i] = s
 
 
@@ -51,7 +53,7 @@ def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * kernel_f(r2 ** 0.5, kern)
+            f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * kernel_f(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
 
@@ -71,7 +73,7 @@ def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            f = mass[j] / rho[j] * kernel_f(r2 ** 0.5, kern)
+            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
             for a_ in range(dim):
                 dv = v[j, a_] - v[i, a_]
                 for b in range(dim):
@@ -96,7 +98,7 @@ def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            f = mass[j] * kernel_f(r2 ** 0.5, kern)
+            f = mass[j] * kernel_f(math.sqrt(r2), kern)
             rj2 = 1.0 / (rho[j] * rho[j])
             for a_ in range(dim):
                 s = 0.0
@@ -119,7 +121,7 @@ def continuity_rate(pos, mass, v, count, index, kern, i0, i1, out):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
                 dot += (v[i, k] - v[j, k]) * d
-            s += mass[j] * kernel_f(r2 ** 0.5, kern) * dot
+            s += mass[j] * kernel_f(math.sqrt(r2), kern) * dot
         out[i] = s
 
 
@@ -142,7 +144,7 @@ def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, o
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
             rs = rho[i] + rho[j]
-            kij = 8.0 * mass[j] * kernel_f(r2 ** 0.5, kern) * r2 / (rs * rs * (r2 + eta2))
+            kij = 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2))
             sd += kij
             so += kij * a[j]
         diag[i] = sd
@@ -162,7 +164,7 @@ def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
             rs = rho[i] + rho[j]
-            s += 8.0 * mass[j] * kernel_f(r2 ** 0.5, kern) * r2 / (rs * rs * (r2 + eta2)) * (a[i] - a[j])
+            s += 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2)) * (a[i] - a[j])
         out[i] = s
 
 
@@ -182,7 +184,7 @@ def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, ou
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            f = eps * 2.0 * mass[j] / (rho[i] + rho[j]) * kernel_w(r2 ** 0.5, kern)
+            f = eps * 2.0 * mass[j] / (rho[i] + rho[j]) * kernel_w(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (v[j, k] - v[i, k])
 
@@ -252,7 +254,7 @@ def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            f = mass[j] / rho[j] * kernel_f(r2 ** 0.5, kern)
+            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
 
@@ -271,5 +273,61 @@ def density_summation(pos, mass, count, index, kern, i0, i1, out):
             for k in range(dim):
                 d = pos[i, k] - pos[j, k]
                 r2 += d * d
-            s += mass[j] * kernel_w(r2 ** 0.5, kern)
+            s += mass[j] * kernel_w(math.sqrt(r2), kern)
         out[i] = s
+
+
+@njit(cache=True, parallel=True)
+def strain_rate_sph(pos, mass, rho, v, count, index, kern, i0, i1, d_out, gamma_out):
+    """Strain rate straight from the particles: ``D_i = (grad v + grad v^T)/2`` with the
+    velocity gradient of :func:`velocity_gradient`, and ``gamma_dot_i = sqrt(2 D:D)`` [1/s].
+    One neighbour pass; ``d_out`` has shape (n, dim, dim)."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        g = d_out[i]  # accumulate the gradient in place, then symmetrise (no allocation)
+        for a_ in range(dim):
+            for b in range(dim):
+                g[a_, b] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                d = pos[i, k] - pos[j, k]
+                r2 += d * d
+            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
+            for a_ in range(dim):
+                dv = f * (v[j, a_] - v[i, a_])
+                for b in range(dim):
+                    g[a_, b] += dv * (pos[i, b] - pos[j, b])
+        s = 0.0
+        for a_ in range(dim):
+            for b in range(a_, dim):
+                dd = 0.5 * (g[a_, b] + g[b, a_])
+                g[a_, b] = dd
+                g[b, a_] = dd
+                s += dd * dd if a_ == b else 2.0 * dd * dd
+        gamma_out[i] = math.sqrt(2.0 * s)
+
+
+@njit(cache=True, parallel=True)
+def viscous_divergence(pos, mass, rho, d, eta, count, index, kern, i0, i1, out):
+    """``(1/rho div tau)_i`` (Eq. 11) for the generalized-Newtonian stress ``tau = 2 eta D``
+    (Eq. 10) formed pair by pair, without storing tau [m/s^2]. Pairwise antisymmetric."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        ci = 2.0 * eta[i] / (rho[i] * rho[i])
+        for k in range(dim):
+            out[i, k] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r2 = 0.0
+            for k in range(dim):
+                dx = pos[i, k] - pos[j, k]
+                r2 += dx * dx
+            f = mass[j] * kernel_f(math.sqrt(r2), kern)
+            cj = 2.0 * eta[j] / (rho[j] * rho[j])
+            for a_ in range(dim):
+                s = 0.0
+                for b in range(dim):
+                    s += (ci * d[i, a_, b] + cj * d[j, a_, b]) * (pos[i, b] - pos[j, b])
+                out[i, a_] += f * s

@@ -194,6 +194,7 @@ class Simulation:
             self.nbrs.build(p.position)
         p.position_n[:] = p.position
         p.velocity_n[:] = p.velocity
+        self.ctx.t_s = self.t
         for op in self.ops:
             p = op(p, self.nbrs, dt)
         self.boundaries.move(p, self.t, dt)

@@ -11,7 +11,8 @@ Registered through the ``sphframe`` entry-point group; uses only sphframe's publ
 from sphframe import hookimpl
 
 from .steps import (BodyForce, Continuity, MoveFinal, MoveIntermediate, PressureCorrection,
-                    PressureExplicit, Shifting, Viscosity, XSPH)
+                    PressureExplicit, Shifting, StartupDamping,
+                    Viscosity, XSPH)
 
 OPERATORS = {
     "body_force": BodyForce,
@@ -23,6 +24,7 @@ OPERATORS = {
     "xsph": XSPH,
     "move_final": MoveFinal,
     "shifting": Shifting,
+    "startup_damping": StartupDamping,
 }
 
 

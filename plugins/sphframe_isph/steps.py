@@ -56,22 +56,18 @@ class Viscosity(Operator):
                             "the 'viscosity' step needs a [rheology] table with a law")
 
     def setup(self, p):
-        n, d = p.n, p.dim
-        self.grad = np.zeros((n, d, d))
-        self.strain = np.zeros((n, d, d))
-        self.tau = np.zeros((n, d, d))
-        self.acc = np.zeros((n, d))
+        self.strain = np.zeros((p.n, p.dim, p.dim))
+        self.acc = np.zeros((p.n, p.dim))
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
         kern = self.ctx.kernel.tuple
-        sph.velocity_gradient(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
-                              kern, 0, p.n, self.grad)
-        sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
+        # D and the shear rate on every particle: walls and dummies carry stress too
+        sph.strain_rate_sph(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
+                            kern, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
-        sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
-        sph.divergence_symmetric(p.position, p.mass, p.density, self.tau, nbrs.count, nbrs.index,
-                                 kern, a, b, self.acc)
+        sph.viscous_divergence(p.position, p.mass, p.density, self.strain, p["viscosity"],
+                               nbrs.count, nbrs.index, kern, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 
@@ -313,4 +309,31 @@ class Shifting(Operator):
                                 self.ctx.kernel.tuple, a, b, self.grad)
         _shift(p.position, p.velocity, self.grad, p["free_surface"], self.p["A"] * self.ctx.h_m,
                self.p["u_min_m_s"], dt, self.p["max_shift_over_dx"] * self.ctx.dx_m, a, b)
+        return p
+
+
+@njit(cache=True, parallel=True)
+def _scale_rows(v, factor, i0, i1):
+    for i in prange(i0, i1):
+        for k in range(v.shape[1]):
+            v[i, k] *= factor
+
+
+class StartupDamping(Operator):
+    """Damp fluid velocities during a start-up period: v <- v exp(-dt/timescale) while
+    t < duration_s. For cases that start from a state that is not a discrete equilibrium (a
+    lattice at rest) and should relax before the physics starts; not part of the paper's scheme.
+    Add it to ``scheme.steps`` (after ``pressure_correction``) to use it."""
+
+    params = {
+        "duration_s": Param(0.5, "damping acts while t < duration_s", ge=0.0),
+        "timescale_s": Param(0.05, "e-folding time of the damping", gt=0.0),
+    }
+    reads = ("velocity",)
+    writes = ("velocity",)
+
+    def __call__(self, p, nbrs, dt):
+        if self.ctx.t_s < self.p["duration_s"]:
+            a, b = _fluid(p)
+            _scale_rows(p.velocity, math.exp(-dt / self.p["timescale_s"]), a, b)
         return p
