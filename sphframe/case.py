@@ -40,7 +40,8 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "dx_m": Param(0.02, "initial particle spacing; mass, h and counts follow from it", gt=0.0),
         "h_over_dx": Param(1.3, "smoothing length over particle spacing", gt=0.0, le=3.0),
         "kernel": Param("cubic_spline", "smoothing kernel", str, choices=KERNEL_NAMES),
-        "skin_over_dx": Param(0.5, "neighbour-search skin beyond the kernel support", ge=0.0),
+        "skin_over_dx": Param(0.3, "neighbour-search skin beyond the kernel support (Verlet "
+                                           "list: rebuilt when particles may have crossed it)", gt=0.0),
         "reorder_every": Param(25, "sort fluid particles by cell every N steps (0 = never)",
                                int, ge=0),
     },

@@ -38,21 +38,22 @@ def kernel_w(r, kern):
 
 @njit(cache=True, inline="always")
 def kernel_f(r, kern):
-    """F(r) = (dW/dr)/r [1/m^(dim+2)], so that grad_i W_ij = F(r_ij) * (r_i - r_j)."""
+    """F(r) = (dW/dr)/r [1/m^(dim+2)], so that grad_i W_ij = F(r_ij) * (r_i - r_j).
+
+    Written as (norm/h^2) (dW/dq)/q so the inner loops need no division for q < 1.
+    """
     code, h, norm = kern
     q = r / h
     if q >= 2.0 or r <= 0.0:
         return 0.0
+    c = norm / (h * h)
     if code == _CUBIC:
         if q < 1.0:
-            dwdq = -3.0 * q + 2.25 * q * q
-        else:
-            t = 2.0 - q
-            dwdq = -0.75 * t * t
-    else:
-        t = 1.0 - 0.5 * q
-        dwdq = -5.0 * q * t * t * t
-    return norm * dwdq / (h * r)
+            return c * (-3.0 + 2.25 * q)
+        t = 2.0 - q
+        return c * (-0.75 * t * t / q)
+    t = 1.0 - 0.5 * q
+    return c * (-5.0 * t * t * t)
 
 
 @njit(cache=True)

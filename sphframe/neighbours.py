@@ -26,7 +26,7 @@ def _cell_coord(x, lo, inv_cell, n):
 
 
 @njit(cache=True)
-def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor):
+def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor, spos):
     n, dim = pos.shape
     cell_start[:] = 0
     for i in range(n):
@@ -42,22 +42,27 @@ def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor):
     for i in range(n):
         c = cell_of[i]
         order[cursor[c]] = i
+        for k in range(dim):  # positions in cell order: the search reads them contiguously
+            spos[cursor[c], k] = pos[i, k]
         cursor[c] += 1
 
 
 @njit(cache=True, parallel=True)
-def _search(pos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, count):
+def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, count, worst):
     """Fill ``index``/``count``; return the largest neighbour count found (may exceed width)."""
     n, dim = pos.shape
     width = index.shape[1]
-    worst = np.zeros(n, dtype=np.int64)
     for i in prange(n):
         cnt = 0
+        # the home cell's coordinates as scalars (no per-particle array allocation), dim <= 3
+        h0 = _cell_coord(pos[i, 0], lo[0], inv_cell, ncell[0])
+        h1 = _cell_coord(pos[i, 1], lo[1], inv_cell, ncell[1]) if dim > 1 else 0
+        h2 = _cell_coord(pos[i, 2], lo[2], inv_cell, ncell[2]) if dim > 2 else 0
         for o in range(offsets.shape[0]):
             c = 0
             inside = True
             for k in range(dim):
-                ck = _cell_coord(pos[i, k], lo[k], inv_cell, ncell[k]) + offsets[o, k]
+                ck = (h0 if k == 0 else (h1 if k == 1 else h2)) + offsets[o, k]
                 if ck < 0 or ck >= ncell[k]:
                     inside = False
                     break
@@ -65,20 +70,32 @@ def _search(pos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, cou
             if not inside:
                 continue
             for s in range(cell_start[c], cell_start[c + 1]):
-                j = order[s]
-                if j == i:
-                    continue
                 d2 = 0.0
                 for k in range(dim):
-                    d = pos[i, k] - pos[j, k]
+                    d = pos[i, k] - spos[s, k]
                     d2 += d * d
                 if d2 < r2:
+                    j = order[s]
+                    if j == i:
+                        continue
                     if cnt < width:
                         index[i, cnt] = j
                     cnt += 1
         count[i] = min(cnt, width)
         worst[i] = cnt
     return worst.max() if n > 0 else 0
+
+
+@njit(cache=True, parallel=True)
+def _max_displacement(pos, ref):
+    dmax = 0.0
+    for i in prange(pos.shape[0]):
+        d2 = 0.0
+        for k in range(pos.shape[1]):
+            d = pos[i, k] - ref[i, k]
+            d2 += d * d
+        dmax = max(dmax, d2)
+    return math.sqrt(dmax)
 
 
 @njit(cache=True)
@@ -113,20 +130,30 @@ class NeighbourList:
         self.cell_start = np.empty(ncells + 1, dtype=np.int64)
         self.cursor = np.empty(ncells, dtype=np.int64)
         self.order = np.empty(n, dtype=np.int64)
+        self.spos = np.empty((n, dim))
+        self._worst = np.zeros(n, dtype=np.int64)
         self.count = np.zeros(n, dtype=np.int32)
         self.index = np.zeros((n, width), dtype=np.int32)
         self.builds = 0
+        self.at_build = np.zeros((n, dim))
+
+    def max_displacement(self, pos: np.ndarray) -> float:
+        """Largest distance any particle moved since the last :meth:`build` [m]."""
+        return _max_displacement(pos, self.at_build) if self.builds else math.inf
 
     def build(self, pos: np.ndarray) -> None:
         """Rebuild the table for positions ``pos`` (n, dim) [m]."""
         _bin(pos, self.lo, self.inv_cell, self.ncell, self.cell_of, self.cell_start,
-             self.order, self.cursor)
-        worst = _search(pos, self.lo, self.inv_cell, self.ncell, self.offsets,
-                        self.cell_start, self.order, self.radius ** 2, self.index, self.count)
+             self.order, self.cursor, self.spos)
+        worst = _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.offsets,
+                        self.cell_start, self.order, self.radius ** 2, self.index, self.count,
+                        self._worst)
         if worst > self.index.shape[1]:  # rare: grow once, with head room, and redo
             self.index = np.zeros((self.n, int(worst * 1.25) + 4), dtype=np.int32)
-            _search(pos, self.lo, self.inv_cell, self.ncell, self.offsets,
-                    self.cell_start, self.order, self.radius ** 2, self.index, self.count)
+            _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.offsets,
+                    self.cell_start, self.order, self.radius ** 2, self.index, self.count,
+                    self._worst)
+        self.at_build[:] = pos
         self.builds += 1
 
     def fluid_order(self, n_fluid: int, out: np.ndarray) -> None:

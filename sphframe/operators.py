@@ -17,8 +17,14 @@ from numba import njit, prange
 
 from .kernels import kernel_f, kernel_w
 
+#: LLVM fast-math flags for the pair loops: reassociation and contraction let the sums
+#: vectorise (about 2x on one core) while NaN and infinity keep their meaning, so a blow-up is
+#: still detected. Each particle's sum runs in a fixed order on one thread, so results stay
+#: independent of the thread count.
+FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
 
-@njit(cache=True, parallel=True)
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
     """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
     dim = pos.shape[1]
@@ -35,7 +41,7 @@ def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
         out[i] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
     """``(1/rho grad A)_i = sum_j m_j (A_i/rho_i^2 + A_j/rho_j^2) grad_i W_ij`` (Eq. 5).
 
@@ -58,7 +64,7 @@ def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
     """``(grad v)_i[a, b] = d v_a / d x_b = sum_j (m_j/rho_j) (v_j - v_i)_a (grad_i W_ij)_b``
     (the velocity gradient of Eq. 9) [1/s]; ``out`` has shape (n, dim, dim)."""
@@ -80,7 +86,7 @@ def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
                     out[i, a_, b] += f * dv * (pos[i, b] - pos[j, b])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
     """``(1/rho div tau)_i = sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad_i W_ij`` (Eq. 11).
 
@@ -107,7 +113,7 @@ def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
                 out[i, a_] += f * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def continuity_rate(pos, mass, v, count, index, kern, i0, i1, out):
     """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) [kg/m^3/s]."""
     dim = pos.shape[1]
@@ -125,7 +131,7 @@ def continuity_rate(pos, mass, v, count, index, kern, i0, i1, out):
         out[i] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, off):
     """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.
 
@@ -151,7 +157,7 @@ def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, o
         off[i] = so
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
     dim = pos.shape[1]
@@ -168,7 +174,7 @@ def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
         out[i] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, out):
     """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
     ``[j0, j1)`` only (normally the fluid) [m/s]."""
@@ -189,7 +195,7 @@ def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, ou
                 out[i, k] += f * (v[j, k] - v[i, k])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def axpy(y, a, x, i0, i1):
     """``y[i] += a x[i]`` for rows i in [i0, i1) (vectors or scalars)."""
     yf = y.reshape(y.shape[0], -1)
@@ -199,7 +205,7 @@ def axpy(y, a, x, i0, i1):
             yf[i, k] += a * xf[i, k]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def add_uniform(y, c, scale, i0, i1):
     """``y[i, :] += scale * c`` for rows in [i0, i1) (e.g. gravity times dt)."""
     for i in prange(i0, i1):
@@ -207,14 +213,14 @@ def add_uniform(y, c, scale, i0, i1):
             y[i, k] += scale * c[k]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def affine(out, c, a, x, i0, i1):
     """``out[i] = c + a x[i]`` for scalars in [i0, i1)."""
     for i in prange(i0, i1):
         out[i] = c + a * x[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def strain_rate(grad, i0, i1, d_out, gamma_out):
     """Strain-rate tensor ``D = (grad v + grad v^T)/2`` [1/s] and shear rate
     ``gamma_dot = sqrt(2 D:D)`` [1/s] (so simple shear u = G y gives G)."""
@@ -229,7 +235,7 @@ def strain_rate(grad, i0, i1, d_out, gamma_out):
         gamma_out[i] = (2.0 * s) ** 0.5
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def viscous_stress(d, eta, i0, i1, tau_out):
     """Generalized-Newtonian stress ``tau = 2 eta(gamma_dot) D`` [Pa] (Eq. 10)."""
     dim = d.shape[1]
@@ -239,7 +245,7 @@ def viscous_stress(d, eta, i0, i1, tau_out):
                 tau_out[i, a_, b] = 2.0 * eta[i] * d[i, a_, b]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
     """Gradient of the kernel sum, ``grad C_i = sum_j (m_j/rho_j) grad_i W_ij`` [1/m]: zero in
     a uniform particle arrangement, pointing towards denser regions (used by particle shifting
@@ -259,7 +265,7 @@ def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def density_summation(pos, mass, count, index, kern, i0, i1, out):
     """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
     [kg/m^3]; deficient near a free surface, where neighbours are missing."""
@@ -277,7 +283,7 @@ def density_summation(pos, mass, count, index, kern, i0, i1, out):
         out[i] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def strain_rate_sph(pos, mass, rho, v, count, index, kern, i0, i1, d_out, gamma_out):
     """Strain rate straight from the particles: ``D_i = (grad v + grad v^T)/2`` with the
     velocity gradient of :func:`velocity_gradient`, and ``gamma_dot_i = sqrt(2 D:D)`` [1/s].
@@ -309,7 +315,7 @@ def strain_rate_sph(pos, mass, rho, v, count, index, kern, i0, i1, d_out, gamma_
         gamma_out[i] = math.sqrt(2.0 * s)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def viscous_divergence(pos, mass, rho, d, eta, count, index, kern, i0, i1, out):
     """``(1/rho div tau)_i`` (Eq. 11) for the generalized-Newtonian stress ``tau = 2 eta D``
     (Eq. 10) formed pair by pair, without storing tau [m/s^2]. Pairwise antisymmetric."""

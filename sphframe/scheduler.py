@@ -108,6 +108,8 @@ class Simulation:
         self.domain = (lo, hi)
         self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, lo, hi)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
+        self._reordered = -10 ** 9
+        self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
         self._scratch = {}
         self._backup = {k: p[k].copy() for k in ("position", "velocity", "pressure", "density")}
         self.writers = [plugins.writers.get(w)(params=case["writers"][w], ctx=self.ctx,
@@ -187,11 +189,18 @@ class Simulation:
         """One time step n -> n+1: neighbours, then every operator in order, then boundaries."""
         p, dt = self.particles, self.dt
         re = self.case["particles"]["reorder_every"]
-        self.nbrs.build(p.position)
-        if re and self.step % re == 0:
-            self.nbrs.fluid_order(p.n_fluid, self._perm)
-            p.permute_fluid(self._perm, self._scratch)
+        # Verlet list: pairs closer than 2h may appear during this step only if two particles
+        # close the skin between them; bound each one's travel by what it moved since the
+        # build plus twice this step's worth at the fastest speed (plus gravity).
+        travel = (self.nbrs.max_displacement(p.position)
+                  + 2.0 * (self.stats.get("vmax", 0.0) + self._g * dt) * dt)
+        if 2.0 * travel >= self.skin:
             self.nbrs.build(p.position)
+            if re and self.step - self._reordered >= re:
+                self.nbrs.fluid_order(p.n_fluid, self._perm)
+                p.permute_fluid(self._perm, self._scratch)
+                self.nbrs.build(p.position)
+                self._reordered = self.step
         p.position_n[:] = p.position
         p.velocity_n[:] = p.velocity
         self.ctx.t_s = self.t
@@ -237,7 +246,7 @@ class Simulation:
         if case["output"]["progress"] and sys.stderr.isatty():
             from tqdm import tqdm
             bar = tqdm(total=n_steps, unit="step", desc=case["case"]["name"], leave=False)
-        status, cause, first_step_s = "completed", None, 0.0
+        status, cause, first_step_s, failed_at = "completed", None, 0.0, None
         rho0 = self.ctx.rho0_kg_m3
         t_loop = time.perf_counter()
         try:
@@ -250,10 +259,10 @@ class Simulation:
                     first_step_s = time.perf_counter() - ts
                 problem = self._check()
                 if problem:
-                    status, cause = "aborted", problem
+                    status, cause, failed_at = "aborted", problem, self.t
                     for k, arr in self._backup.items():
                         p[k][:] = arr
-                    self.t -= self.dt
+                    self.t -= self.dt  # back to the last good state, which is written below
                     for w in self.writers:
                         w.write(p, self.t, self.step - 1, label="last_good")
                     break
@@ -285,6 +294,7 @@ class Simulation:
             "source": self.source,
             "status": status,
             "cause": cause,
+            "failed_at_s": failed_at,
             "particles": int(p.n),
             "fluid_particles": int(p.n_fluid),
             "dim": p.dim,
@@ -312,5 +322,5 @@ class Simulation:
         logf.close()
         self.summary = summary
         if status == "aborted":
-            raise RunAborted(self.t, self.step, cause)
+            raise RunAborted(failed_at, self.step, cause)
         return summary

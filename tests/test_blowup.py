@@ -1,0 +1,79 @@
+"""A run that blows up stops with time, step and cause (exit 1) and keeps what it wrote."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+
+import sphframe
+from sphframe import FLUID, Operator
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
+         "pressure_correction", "poison", "xsph", "move_final"]
+
+
+class Poison(Operator):
+    """Test step: puts NaN into one fluid velocity at step ``at_step`` (counted from 1)."""
+
+    params = {"at_step": sphframe.Param(7, "step that goes bad", int, ge=1)}
+    reads = ("velocity",)
+    writes = ("velocity",)
+
+    def setup(self, p):
+        self.calls = 0
+
+    def __call__(self, p, nbrs, dt):
+        self.calls += 1
+        if self.calls == self.p["at_step"]:
+            p.velocity[p.ranges[FLUID][0] + 3, 0] = math.nan
+        return p
+
+
+class PoisonPlugin:
+    @sphframe.hookimpl
+    def sphframe_register_operators(self, registry):
+        registry.add("poison", Poison)
+
+
+def test_nan_stops_the_run_and_keeps_frames_and_the_last_good_state(tmp_path):
+    out = tmp_path / "r"
+    with pytest.raises(sphframe.RunAborted) as info:
+        sphframe.run("still_tank", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
+                     scheme__steps=STEPS, output__interval_s=0.002, output__progress=False)
+    e = info.value
+    assert e.step == 7 and e.time_s == pytest.approx(0.007)
+    assert "NaN" in e.cause and "t = 0.007" in str(e)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "aborted" and summary["steps"] == 7
+    assert summary["failed_at_s"] == pytest.approx(0.007)
+    assert summary["t_end_s"] == pytest.approx(0.006)  # the last good state
+    # frames at t = 0, 0.002, 0.004, 0.006 were kept; the last good state (after step 6) added
+    files = [d.get("file") for d in ET.parse(out / "particles.pvd").getroot().iter("DataSet")]
+    assert files[:4] == [f"frames/particles_{k:05d}.vtu" for k in range(4)]
+    assert files[-1] == "frames/particles_last_good.vtu"
+    last = meshio.read(out / "frames" / "particles_last_good.vtu")
+    assert np.isfinite(last.point_data["velocity"]).all()
+    assert not list((out / "frames").glob("*.tmp")), "a temporary file was left behind"
+
+
+def test_cli_reports_particles_escaping_with_exit_1(tmp_path):
+    # gravity pointing up at 1000 g throws the water out of the open tank within a few steps
+    env = dict(os.environ)
+    r = subprocess.run([sys.executable, "-m", "sphframe.cli", "run", "still_tank", "--dx", "0.05",
+                        "--dt", "1e-3", "--tf", "0.5", "--out", str(tmp_path / "r"),
+                        "--set", "physics.gravity_m_s2=[0.0, 9810.0]"],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "left the domain" in r.stderr and "step" in r.stderr and "t = " in r.stderr
+    assert (tmp_path / "r" / "frames" / "particles_last_good.vtu").is_file()
