@@ -138,3 +138,27 @@ def test_dam_break_arrival_walls_and_mass(tmp_path):
     assert p.n_fluid == 30 * 15
     assert np.all(p.mass[: p.n_fluid] == 1000.0 * dx ** 2)
     assert sorted(p.id[: p.n_fluid]) == list(range(p.n_fluid))
+
+
+# ---------------------------------------------------------------- 3-D without a rewrite
+def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
+    # The core and the standard plugins are dimension-generic: a coarse 3-D tank runs through
+    # the same code; after 0.05 s the bottom layer carries its hydrostatic load within 10 %.
+    import tomllib
+
+    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank.toml").read_text())
+    case["particles"].update(dim=3, dx_m=0.05)
+    case["physics"] = {"gravity_m_s2": [0.0, 0.0, -G]}
+    case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, 0.3]}]
+    case["boundaries"]["tank"] = {"size_m": [0.4, 0.4, 0.5], "layers": 3,
+                                  "origin_m": [0.0, 0.0, 0.0]}
+    case["time"]["end_s"] = 0.05
+    res, rec = _run(case, tmp_path)
+    p = res.particles
+    nf, dx = p.n_fluid, 0.05
+    assert nf == 8 * 8 * 6
+    z = p.position[:nf, 2]
+    bottom = z < dx
+    expected = (1000.0 * G * (0.3 - z[bottom])).mean()
+    assert abs(p.pressure[:nf][bottom].mean() / expected - 1.0) < 0.10
+    assert max(rec.outside) == 0
