@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from .errors import CaseError
 from .kernels import KERNEL_NAMES
-from .params import Param, coerce, suggest, validate
+from .params import Param, suggest, validate
 
 REQUIRED = object()
 

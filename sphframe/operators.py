@@ -24,19 +24,25 @@ from .kernels import kernel_f, kernel_w
 FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
 
 
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _dist2(pos, i, j):
+    """|r_i - r_j|^2 [m^2]."""
+    r2 = 0.0
+    for k in range(pos.shape[1]):
+        d = pos[i, k] - pos[j, k]
+        r2 += d * d
+    return r2
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
     """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
-    dim = pos.shape[1]
     w0 = kernel_w(0.0, kern)
     for i in prange(i0, i1):
         s = mass[i] / rho[i] * w0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             s += mass[j] / rho[j] * kernel_w(math.sqrt(r2), kern)
         out[i] = s
 
@@ -55,10 +61,7 @@ def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
             out[i, k] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * kernel_f(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
@@ -75,10 +78,7 @@ def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
                 out[i, a_, b] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
             for a_ in range(dim):
                 dv = v[j, a_] - v[i, a_]
@@ -100,10 +100,7 @@ def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
             out[i, k] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = mass[j] * kernel_f(math.sqrt(r2), kern)
             rj2 = 1.0 / (rho[j] * rho[j])
             for a_ in range(dim):
@@ -139,16 +136,12 @@ def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, o
     writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
     ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
     """
-    dim = pos.shape[1]
     for i in prange(i0, i1):
         sd = 0.0
         so = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             rs = rho[i] + rho[j]
             kij = 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2))
             sd += kij
@@ -160,15 +153,11 @@ def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, o
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
-    dim = pos.shape[1]
     for i in prange(i0, i1):
         s = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             rs = rho[i] + rho[j]
             s += 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2)) * (a[i] - a[j])
         out[i] = s
@@ -186,10 +175,7 @@ def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, ou
             j = index[i, n]
             if j < j0 or j >= j1:
                 continue
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = eps * 2.0 * mass[j] / (rho[i] + rho[j]) * kernel_w(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (v[j, k] - v[i, k])
@@ -256,10 +242,7 @@ def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
             out[i, k] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
             for k in range(dim):
                 out[i, k] += f * (pos[i, k] - pos[j, k])
@@ -269,16 +252,12 @@ def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
 def density_summation(pos, mass, count, index, kern, i0, i1, out):
     """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
     [kg/m^3]; deficient near a free surface, where neighbours are missing."""
-    dim = pos.shape[1]
     w0 = kernel_w(0.0, kern)
     for i in prange(i0, i1):
         s = mass[i] * w0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             s += mass[j] * kernel_w(math.sqrt(r2), kern)
         out[i] = s
 
@@ -296,10 +275,7 @@ def strain_rate_sph(pos, mass, rho, v, count, index, kern, i0, i1, d_out, gamma_
                 g[a_, b] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
+            r2 = _dist2(pos, i, j)
             f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
             for a_ in range(dim):
                 dv = f * (v[j, a_] - v[i, a_])
@@ -326,10 +302,7 @@ def viscous_divergence(pos, mass, rho, d, eta, count, index, kern, i0, i1, out):
             out[i, k] = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            for k in range(dim):
-                dx = pos[i, k] - pos[j, k]
-                r2 += dx * dx
+            r2 = _dist2(pos, i, j)
             f = mass[j] * kernel_f(math.sqrt(r2), kern)
             cj = 2.0 * eta[j] / (rho[j] * rho[j])
             for a_ in range(dim):

@@ -25,7 +25,7 @@ from .fileio import write_json, write_text
 from .interfaces import BoundarySet, Context
 from .kernels import Kernel
 from .neighbours import NeighbourList
-from .particles import CORE_FIELDS, FLUID, concatenate
+from .particles import CORE_FIELDS, concatenate
 
 log = logging.getLogger("sphframe")
 

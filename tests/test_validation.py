@@ -75,7 +75,7 @@ def test_still_tank_bottom_pressure_is_hydrostatic(still):
 
 def test_still_tank_surface_flat_and_no_particle_through_a_wall(still):
     res, rec = still
-    p, dx = res.particles, res.case["particles"]["dx_m"]
+    dx = res.case["particles"]["dx_m"]
     eta = surface_elevation(res, np.arange(0.05, 0.951, 0.05))
     assert eta.max() - eta.min() < dx / 2, f"surface elevations {eta.min():.4f}..{eta.max():.4f} m"
     assert max(rec.outside) == 0

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from sphframe import DUMMY, FLUID, WALL, CaseError, Operator, Param
+from sphframe import FLUID, WALL, CaseError, Operator, Param
 from sphframe import operators as sph
 
 

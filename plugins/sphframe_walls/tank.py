@@ -10,7 +10,6 @@ balance next to the wall instead of letting it sink into a layer of too-low pres
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
