@@ -201,3 +201,27 @@ def test_build_does_not_depend_on_thread_count():
         numba.set_num_threads(old)
     np.testing.assert_array_equal(a.count, b.count)
     np.testing.assert_array_equal(a.index, b.index)
+
+
+def test_verlet_reuse_gives_the_same_flow_as_rebuilding_every_step():
+    # The scheduler reuses the neighbour table until particles may have crossed the skin; if its
+    # criterion ever let a pair inside 2h go missing, the two runs would differ by far more than
+    # round-off (a kernel value near 2h is ~1e-7 of W(0)).
+    import math
+
+    import sphframe
+
+    runs = []
+    for reuse in (True, False):
+        sim = sphframe.prepare("dam_break", {"particles.dx_m": 0.04, "output.writers": [],
+                                             "output.dir": "/tmp/unused", "time.end_s": 0.0})
+        if not reuse:
+            sim.nbrs.max_displacement = lambda pos: math.inf
+        for _ in range(300):  # to t = 0.12 s: the column is collapsing fast
+            sim.advance()
+            sim._check()
+        runs.append((sim.particles.id.copy(), sim.particles.position.copy(), sim.nbrs.builds))
+    (id_a, pos_a, builds_a), (id_b, pos_b, builds_b) = runs
+    assert builds_a < builds_b  # the table really was reused
+    pa, pb = pos_a[np.argsort(id_a)], pos_b[np.argsort(id_b)]
+    assert np.abs(pa - pb).max() < 1e-9
