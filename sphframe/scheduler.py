@@ -201,6 +201,10 @@ class Simulation:
                 p.permute_fluid(self._perm, self._scratch)
                 self.nbrs.build(p.position)
                 self._reordered = self.step
+        # the state to fall back on if this step goes bad (taken after any reordering, so it
+        # matches the particle order the other fields have)
+        for k, arr in self._backup.items():
+            arr[:] = p[k]
         p.position_n[:] = p.position
         p.velocity_n[:] = p.velocity
         self.ctx.t_s = self.t
@@ -251,8 +255,6 @@ class Simulation:
         t_loop = time.perf_counter()
         try:
             for _ in range(n_steps):
-                for k, arr in self._backup.items():
-                    arr[:] = p[k]
                 ts = time.perf_counter()
                 self.advance()
                 if self.step == 1:

@@ -77,3 +77,19 @@ def test_cli_reports_particles_escaping_with_exit_1(tmp_path):
     assert "Traceback" not in r.stderr
     assert "left the domain" in r.stderr and "step" in r.stderr and "t = " in r.stderr
     assert (tmp_path / "r" / "frames" / "particles_last_good.vtu").is_file()
+
+
+def test_last_good_state_matches_particle_ids_when_particles_were_reordered(tmp_path):
+    # Fluid particles are re-sorted by cell during the run; the state restored after a blow-up
+    # must be in the same order as the ids written with it.
+    out = tmp_path / "r"
+    with pytest.raises(sphframe.RunAborted):
+        sphframe.run("still_tank", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
+                     scheme__steps=STEPS, steps__poison={"at_step": 7},
+                     particles__reorder_every=1, particles__skin_over_dx=1e-6,
+                     output__interval_s=1e-3, output__progress=False)
+    regular = meshio.read(out / "frames" / "particles_00006.vtu")   # t = 0.006 s
+    last = meshio.read(out / "frames" / "particles_last_good.vtu")  # also t = 0.006 s
+    a = regular.points[np.argsort(regular.point_data["id"])]
+    b = last.points[np.argsort(last.point_data["id"])]
+    np.testing.assert_array_equal(a, b)
