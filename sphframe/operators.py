@@ -310,3 +310,80 @@ def viscous_divergence(pos, mass, rho, d, eta, count, index, kern, i0, i1, out):
                 for b in range(dim):
                     s += (ci * d[i, a_, b] + cj * d[j, a_, b]) * (pos[i, b] - pos[j, b])
                 out[i, a_] += f * s
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def gradient_correction_matrix(pos, mass, rho, count, index, kern, i0, i1, out):
+    """Kernel-gradient correction (Bonet & Lok 1999): ``out[i] = (M_i^T)^-1`` with the moment
+    ``M_i = sum_j (m_j/rho_j) (r_j - r_i) (x) grad_i W_ij`` [-], shape (n, dim, dim), dim 2 or 3.
+
+    With it :func:`gradient_corrected` is exact for linear fields at every particle, also where
+    the kernel support is truncated (walls, free surface). A particle whose moment is singular
+    (fewer than dim + 1 neighbours not on a line/plane) gets the identity.
+    """
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        m = out[i]  # accumulate M^T in place: m[b, a] = M[a, b]
+        for a_ in range(dim):
+            for b in range(dim):
+                m[a_, b] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            f = mass[j] / rho[j] * kernel_f(math.sqrt(_dist2(pos, i, j)), kern)
+            for a_ in range(dim):
+                for b in range(dim):
+                    m[b, a_] -= f * (pos[i, a_] - pos[j, a_]) * (pos[i, b] - pos[j, b])
+        _invert_in_place(m, dim)
+
+
+@njit(cache=True, inline="always")
+def _invert_in_place(m, dim):
+    if dim == 2:
+        a, b, c, d = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+        det = a * d - b * c
+        scale = abs(a) + abs(b) + abs(c) + abs(d)
+        if abs(det) <= 1e-12 * scale * scale:
+            m[0, 0], m[0, 1], m[1, 0], m[1, 1] = 1.0, 0.0, 0.0, 1.0
+            return
+        m[0, 0], m[0, 1], m[1, 0], m[1, 1] = d / det, -b / det, -c / det, a / det
+        return
+    c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+    c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+    c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+    det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+    scale = 0.0
+    for a_ in range(3):
+        for b in range(3):
+            scale += abs(m[a_, b])
+    if abs(det) <= 1e-12 * scale * scale * scale:
+        for a_ in range(3):
+            for b in range(3):
+                m[a_, b] = 1.0 if a_ == b else 0.0
+        return
+    c10 = m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]
+    c11 = m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]
+    c12 = m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]
+    c20 = m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]
+    c21 = m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]
+    c22 = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+    m[0, 0], m[0, 1], m[0, 2] = c00 / det, c10 / det, c20 / det
+    m[1, 0], m[1, 1], m[1, 2] = c01 / det, c11 / det, c21 / det
+    m[2, 0], m[2, 1], m[2, 2] = c02 / det, c12 / det, c22 / det
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def gradient_corrected(pos, mass, rho, a, corr, count, index, kern, i0, i1, out):
+    """Corrected gradient of a scalar, ``(grad A)_i = L_i . sum_j (m_j/rho_j)(A_j - A_i)
+    grad_i W_ij`` with ``L = corr`` from :func:`gradient_correction_matrix`; exact for linear
+    A [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
+    dim = pos.shape[1]
+    for i in prange(i0, i1):
+        for k in range(dim):
+            out[i, k] = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            f = mass[j] / rho[j] * kernel_f(math.sqrt(_dist2(pos, i, j)), kern) * (a[j] - a[i])
+            for b in range(dim):
+                g = f * (pos[i, b] - pos[j, b])
+                for k in range(dim):
+                    out[i, k] += corr[i, k, b] * g

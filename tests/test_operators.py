@@ -480,3 +480,39 @@ def test_fused_viscous_operators_match_the_step_by_step_pipeline(disordered):
     np.testing.assert_allclose(acc2, acc, rtol=1e-10, atol=1e-12 * np.abs(acc).max())
     total = (s.mass[:, None] * acc2).sum(axis=0)
     assert np.abs(total).max() < 1e-12 * np.abs(s.mass[:, None] * acc2).sum()
+
+
+@pytest.mark.parametrize("where", ["lattice", "disordered"])
+def test_corrected_gradient_of_linear_field_is_exact_everywhere(where, request):
+    # With the Bonet-Lok correction a linear field's gradient is exact to round-off at every
+    # particle, including the lattice edges where the kernel support is cut off.
+    s = request.getfixturevalue(where)
+    c, b0 = np.array([2.0e3, -5.0e2]), 1.0e4
+    a = s.pos @ c + b0
+    corr = np.empty((s.n, 2, 2))
+    out = np.empty((s.n, 2))
+    op.gradient_correction_matrix(s.pos, s.mass, s.rho, s.count, s.index, s.kern, 0, s.n, corr)
+    op.gradient_corrected(s.pos, s.mass, s.rho, a, corr, s.count, s.index, s.kern, 0, s.n, out)
+    np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-9 * np.abs(c).max())
+    # and the raw (uncorrected) form is off by the lattice moment, more so at the edges
+    raw = np.einsum("nab,nb->na", np.linalg.inv(corr), out)
+    assert np.abs(raw - c).max() > 1e-3 * np.abs(c).max()
+
+
+def test_gradient_correction_3d_linear_field_exact():
+    from helpers_lattice import build_table, square_lattice
+    from sphframe.kernels import Kernel
+
+    dx = 0.1
+    pos = square_lattice(7, dx, dim=3)
+    rng = np.random.default_rng(3)
+    pos = np.ascontiguousarray(pos + rng.uniform(-0.2, 0.2, pos.shape) * dx)
+    n = len(pos)
+    mass, rho = np.full(n, RHO0 * dx ** 3), np.full(n, RHO0)
+    kern = Kernel("cubic_spline", 3, 1.3 * dx).tuple
+    nl = build_table(pos, 2.6 * dx)
+    c = np.array([1.0, -2.0, 3.0])
+    corr, out = np.empty((n, 3, 3)), np.empty((n, 3))
+    op.gradient_correction_matrix(pos, mass, rho, nl.count, nl.index, kern, 0, n, corr)
+    op.gradient_corrected(pos, mass, rho, pos @ c, corr, nl.count, nl.index, kern, 0, n, out)
+    np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-10)
