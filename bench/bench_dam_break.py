@@ -9,7 +9,7 @@ Compile time is measured once with an empty numba cache.
     python bench/bench_dam_break.py                  # full table (dx = 0.02, 0.01, 0.005)
     python bench/bench_dam_break.py --dx 0.02 --steps 100 --threads 1
 
-Writes bench/results/dam_break.json and bench/results/dam_break_psps.png; prints a Markdown
+Writes bench/results/dam_break.json and docs/img/dam_break_psps.png; prints a Markdown
 table for docs/performance.md. Never part of the test run.
 """
 
@@ -108,7 +108,7 @@ def main(argv=None):
     ax.set_title("sphframe explicit ISPH, dam break")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(HERE / "results" / "dam_break_psps.png", dpi=120)
+    fig.savefig(HERE.parent / "docs" / "img" / "dam_break_psps.png", dpi=120)
 
     print(f"numba compile (empty cache, first step): {cold['first_step_s']:.1f} s\n")
     print("| dx (m) | particles (fluid) | threads | M particle-steps/s | first step (s, cached) | peak RSS (MB) |")
