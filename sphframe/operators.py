@@ -263,56 +263,6 @@ def density_summation(pos, mass, count, index, kern, i0, i1, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def strain_rate_sph(pos, mass, rho, v, count, index, kern, i0, i1, d_out, gamma_out):
-    """Strain rate straight from the particles: ``D_i = (grad v + grad v^T)/2`` with the
-    velocity gradient of :func:`velocity_gradient`, and ``gamma_dot_i = sqrt(2 D:D)`` [1/s].
-    One neighbour pass; ``d_out`` has shape (n, dim, dim)."""
-    dim = pos.shape[1]
-    for i in prange(i0, i1):
-        g = d_out[i]  # accumulate the gradient in place, then symmetrise (no allocation)
-        for a_ in range(dim):
-            for b in range(dim):
-                g[a_, b] = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
-            for a_ in range(dim):
-                dv = f * (v[j, a_] - v[i, a_])
-                for b in range(dim):
-                    g[a_, b] += dv * (pos[i, b] - pos[j, b])
-        s = 0.0
-        for a_ in range(dim):
-            for b in range(a_, dim):
-                dd = 0.5 * (g[a_, b] + g[b, a_])
-                g[a_, b] = dd
-                g[b, a_] = dd
-                s += dd * dd if a_ == b else 2.0 * dd * dd
-        gamma_out[i] = math.sqrt(2.0 * s)
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def viscous_divergence(pos, mass, rho, d, eta, count, index, kern, i0, i1, out):
-    """``(1/rho div tau)_i`` (Eq. 11) for the generalized-Newtonian stress ``tau = 2 eta D``
-    (Eq. 10) formed pair by pair, without storing tau [m/s^2]. Pairwise antisymmetric."""
-    dim = pos.shape[1]
-    for i in prange(i0, i1):
-        ci = 2.0 * eta[i] / (rho[i] * rho[i])
-        for k in range(dim):
-            out[i, k] = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] * kernel_f(math.sqrt(r2), kern)
-            cj = 2.0 * eta[j] / (rho[j] * rho[j])
-            for a_ in range(dim):
-                s = 0.0
-                for b in range(dim):
-                    s += (ci * d[i, a_, b] + cj * d[j, a_, b]) * (pos[i, b] - pos[j, b])
-                out[i, a_] += f * s
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def gradient_correction_matrix(pos, mass, rho, count, index, kern, i0, i1, out):
     """Kernel-gradient correction (Bonet & Lok 1999): ``out[i] = (M_i^T)^-1`` with the moment
     ``M_i = sum_j (m_j/rho_j) (r_j - r_i) (x) grad_i W_ij`` [-], shape (n, dim, dim), dim 2 or 3.

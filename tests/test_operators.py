@@ -459,29 +459,6 @@ def test_kernel_sum_gradient_vanishes_inside_and_points_inward_at_edges(lattice)
     assert np.all(out[left, 0] > 0.1 * scale) and np.all(out[right, 0] < -0.1 * scale)
 
 
-def test_fused_viscous_operators_match_the_step_by_step_pipeline(disordered):
-    # The viscosity step uses the fused one-pass forms; they must equal the composed operators.
-    s = disordered
-    n = s.n
-    v = s.rng.normal(0.0, 1.0, (n, 2))
-    eta = s.rng.uniform(1e-3, 2e-3, n)  # a non-uniform apparent viscosity
-    grad, d, gamma, tau = (np.empty((n, 2, 2)), np.empty((n, 2, 2)), np.empty(n),
-                           np.empty((n, 2, 2)))
-    acc = np.empty((n, 2))
-    op.velocity_gradient(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0, n, grad)
-    op.strain_rate(grad, 0, n, d, gamma)
-    op.viscous_stress(d, eta, 0, n, tau)
-    op.divergence_symmetric(s.pos, s.mass, s.rho, tau, s.count, s.index, s.kern, 0, n, acc)
-    d2, gamma2, acc2 = np.empty((n, 2, 2)), np.empty(n), np.empty((n, 2))
-    op.strain_rate_sph(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0, n, d2, gamma2)
-    op.viscous_divergence(s.pos, s.mass, s.rho, d2, eta, s.count, s.index, s.kern, 0, n, acc2)
-    np.testing.assert_allclose(d2, d, rtol=1e-12, atol=1e-12 * np.abs(d).max())
-    np.testing.assert_allclose(gamma2, gamma, rtol=1e-12)
-    np.testing.assert_allclose(acc2, acc, rtol=1e-10, atol=1e-12 * np.abs(acc).max())
-    total = (s.mass[:, None] * acc2).sum(axis=0)
-    assert np.abs(total).max() < 1e-12 * np.abs(s.mass[:, None] * acc2).sum()
-
-
 @pytest.mark.parametrize("where", ["lattice", "disordered"])
 def test_corrected_gradient_of_linear_field_is_exact_everywhere(where, request):
     # With the Bonet-Lok correction a linear field's gradient is exact to round-off at every

@@ -56,18 +56,23 @@ class Viscosity(Operator):
                             "the 'viscosity' step needs a [rheology] table with a law")
 
     def setup(self, p):
-        self.strain = np.zeros((p.n, p.dim, p.dim))
-        self.acc = np.zeros((p.n, p.dim))
+        n, d = p.n, p.dim
+        self.grad = np.zeros((n, d, d))
+        self.strain = np.zeros((n, d, d))
+        self.tau = np.zeros((n, d, d))
+        self.acc = np.zeros((n, d))
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
         kern = self.ctx.kernel.tuple
-        # D and the shear rate on every particle: walls and dummies carry stress too
-        sph.strain_rate_sph(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
-                            kern, 0, p.n, self.strain, p["shear_rate"])
+        # grad v, D and the shear rate on every particle: walls and dummies carry stress too
+        sph.velocity_gradient(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
+                              kern, 0, p.n, self.grad)
+        sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
-        sph.viscous_divergence(p.position, p.mass, p.density, self.strain, p["viscosity"],
-                               nbrs.count, nbrs.index, kern, a, b, self.acc)
+        sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
+        sph.divergence_symmetric(p.position, p.mass, p.density, self.tau, nbrs.count, nbrs.index,
+                                 kern, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 
