@@ -49,7 +49,11 @@ class Operator:
     Subclasses set ``reads``/``writes`` (field names), ``declares`` (extra fields they create:
     name -> components, ``1``, ``"dim"`` or ``"dim2"``), ``params`` (their ``[steps.<name>]``
     table) and implement :meth:`__call__` by calling the compiled operators of
-    :mod:`sphframe.operators` on index ranges — never Python loops over particles.
+    :mod:`sphframe.operators` on index ranges — never Python loops over particles — with the
+    pair table ``nbrs.pairs(particles.position)`` (kernel values at the current positions,
+    computed once and shared by every step until positions change). A step that moves
+    particles must list ``"position"`` in ``writes``: the scheduler then marks the pair table
+    stale for the steps after it.
     """
 
     reads: ClassVar[tuple[str, ...]] = ()

@@ -56,6 +56,30 @@ def kernel_f(r, kern):
     return c * (-5.0 * t * t * t)
 
 
+@njit(cache=True, inline="always")
+def kernel_fw(r, kern):
+    """``(F(r), W(r))`` together, as :func:`kernel_f` and :func:`kernel_w` give them.
+
+    Written with max() and selects instead of branches on q, so the loop that fills the pair
+    table (where q < 1 and q > 1 alternate unpredictably) does not stall on mispredictions.
+    """
+    code, h, norm = kern
+    q = r / h
+    c = norm / (h * h)
+    if code == _CUBIC:
+        t2 = max(2.0 - q, 0.0)
+        t1 = max(1.0 - q, 0.0)
+        w = norm * (0.25 * t2 * t2 * t2 - t1 * t1 * t1)  # = Eq. 4 piecewise
+        f_in = c * (-3.0 + 2.25 * q)
+        f_out = c * (-0.75 * t2 * t2 / max(q, 1.0))  # max(): no division by q < 1 (unused)
+        f = f_in if q < 1.0 else f_out
+    else:
+        t = max(1.0 - 0.5 * q, 0.0)
+        w = norm * t * t * t * t * (2.0 * q + 1.0)
+        f = c * (-5.0 * t * t * t)
+    return (f if r > 0.0 else 0.0), w
+
+
 @njit(cache=True)
 def _w_many(r, kern, out):
     for i in range(r.shape[0]):

@@ -14,6 +14,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .kernels import kernel_fw
+from .operators import FASTMATH
+
 
 @njit(cache=True, inline="always")
 def _cell_coord(x, lo, inv_cell, n):
@@ -108,16 +111,58 @@ def _fluid_order(order, n_fluid, out):
             m += 1
 
 
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def _pair_geometry(pos, count, index, kern, r2max, pcount, pindex, rij, fk, wk):
+    """Compact the Verlet table to the pairs inside the kernel support and store, per pair,
+    r_ij = r_i - r_j, F(r_ij) and W(r_ij) (so later passes evaluate no kernel)."""
+    dim = pos.shape[1]
+    for i in prange(pos.shape[0]):
+        m = 0
+        x0 = pos[i, 0]
+        x1 = pos[i, 1] if dim > 1 else 0.0
+        x2 = pos[i, 2] if dim > 2 else 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            d0 = x0 - pos[j, 0]
+            d1 = x1 - pos[j, 1] if dim > 1 else 0.0
+            d2 = x2 - pos[j, 2] if dim > 2 else 0.0
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            f, w = kernel_fw(math.sqrt(r2), kern)
+            # write every candidate into slot m and keep it only if inside the support: no
+            # unpredictable branch (m <= n, so the slot exists)
+            pindex[i, m] = j
+            rij[i, m, 0] = d0
+            if dim > 1:
+                rij[i, m, 1] = d1
+            if dim > 2:
+                rij[i, m, 2] = d2
+            fk[i, m] = f
+            wk[i, m] = w
+            m += 1 if r2 < r2max else 0
+        pcount[i] = m
+
+
 class NeighbourList:
     """Cell-linked-list neighbour table for ``n`` particles in ``dim`` dimensions.
 
     ``lo``/``hi`` [m] bound the grid (particles outside are binned into the edge cells, so a
-    runaway particle costs time but never memory); ``radius`` [m] is the search radius.
+    runaway particle costs time but never memory); ``radius`` [m] is the search radius (the
+    kernel support plus a skin, so the table stays valid for several steps).
     After :meth:`build`, ``index[i, :count[i]]`` are the neighbours of ``i``.
+
+    With a ``kernel`` (a :class:`sphframe.kernels.Kernel`), :meth:`pairs` gives the pair table
+    the compiled operators take: the pairs inside the support at the current positions, with
+    their separation vectors and kernel values, computed once per set of positions.
     """
 
-    def __init__(self, dim: int, n: int, radius: float, lo, hi, width: int = 48):
+    def __init__(self, dim: int, n: int, radius: float, lo, hi, width: int = 48, kernel=None):
         self.dim, self.n, self.radius = dim, n, float(radius)
+        self.kernel = kernel
+        if kernel is not None and kernel.support > self.radius * (1.0 + 1e-12):
+            raise ValueError(f"search radius {radius} m is smaller than the kernel support "
+                             f"{kernel.support} m")
+        self._pairs = None
+        self._fresh = False
         self.lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
         # cells a hair larger than the radius: rounding in floor() can never put two points
@@ -155,6 +200,41 @@ class NeighbourList:
                     self._worst)
         self.at_build[:] = pos
         self.builds += 1
+        self._fresh = False
+
+    def moved(self) -> None:
+        """Say that positions changed: the next :meth:`pairs` recomputes the pair geometry.
+
+        The scheduler calls this at the start of every step and after every step operator
+        whose ``writes`` include ``position``.
+        """
+        self._fresh = False
+
+    def pairs(self, pos: np.ndarray):
+        """The pair table at positions ``pos`` (n, dim) [m]: a tuple
+        ``(count, index, rij, f, w, w0)`` for the compiled operators of :mod:`sphframe.operators`.
+
+        ``index[i, :count[i]]`` (int32) are the neighbours ``j != i`` strictly inside the kernel
+        support 2h, ``rij[i, k]`` = r_i - r_j [m] of the k-th of them, ``f[i, k]`` = F(r_ij) =
+        (dW/dr)/r [1/m^(dim+2)], so that grad_i W_ij = f * rij, ``w[i, k]`` = W(r_ij)
+        [1/m^dim], and ``w0`` = W(0). Computed on the first call after :meth:`build` or
+        :meth:`moved`, then reused: within one step all operators at the same positions share it.
+        """
+        if self.kernel is None:
+            raise ValueError("this NeighbourList was made without a kernel: pass kernel=")
+        width = self.index.shape[1]
+        if self._pairs is None or self._pairs[1].shape[1] != width:
+            n, dim = self.n, self.dim
+            self._pairs = (np.zeros(n, dtype=np.int32), np.zeros((n, width), dtype=np.int32),
+                           np.zeros((n, width, dim)), np.zeros((n, width)), np.zeros((n, width)),
+                           float(self.kernel.w(0.0)))
+            self._fresh = False
+        if not self._fresh:
+            c, ix, rij, f, w, _ = self._pairs
+            _pair_geometry(pos, self.count, self.index, self.kernel.tuple,
+                           self.kernel.support ** 2, c, ix, rij, f, w)
+            self._fresh = True
+        return self._pairs
 
     def fluid_order(self, n_fluid: int, out: np.ndarray) -> None:
         """Write into ``out`` the fluid indices in cell order (valid after :meth:`build`)."""

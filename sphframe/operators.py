@@ -1,21 +1,19 @@
 """The discrete SPH operators of the scheme (paper Eqs. 3, 5-7, 9, 11, 13), compiled with numba.
 
-Every operator evaluates target particles ``i`` in ``[i0, i1)`` against all their neighbours in
-the table ``(count, index)`` of :class:`sphframe.neighbours.NeighbourList`, at the positions
-``pos`` passed in, and writes into a preallocated ``out`` (nothing is allocated). ``kern`` is
-:attr:`sphframe.kernels.Kernel.tuple`. Conventions: ``r_ij = r_i - r_j``, ``grad_i W_ij``
-is the gradient with respect to ``r_i``; masses in kg (per metre in 2-D), densities kg/m^3.
+Every pair operator evaluates target particles ``i`` in ``[i0, i1)`` against their neighbours
+in a pair table ``pairs = nbrs.pairs(positions)`` (see
+:meth:`sphframe.neighbours.NeighbourList.pairs`: neighbour indices, separations r_ij, F(r_ij)
+and W(r_ij), computed once per set of positions), and writes into a preallocated ``out``
+(nothing is allocated). Conventions: ``r_ij = r_i - r_j``, ``grad_i W_ij = F(r_ij) r_ij`` is the
+gradient with respect to ``r_i``; masses in kg (per metre in 2-D), densities kg/m^3.
 Each target is computed independently with a fixed neighbour order, so results do not depend on
-the number of threads.
+the number of threads. Sums are kept in scalars for up to three components (dim <= 3) so the
+compiler holds them in registers.
 """
 
 from __future__ import annotations
 
-import math
-
 from numba import njit, prange
-
-from .kernels import kernel_f, kernel_w
 
 #: LLVM fast-math flags for the pair loops: reassociation and contraction let the sums
 #: vectorise (about 2x on one core) while NaN and infinity keep their meaning, so a blow-up is
@@ -24,126 +22,193 @@ from .kernels import kernel_f, kernel_w
 FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def _dist2(pos, i, j):
-    """|r_i - r_j|^2 [m^2]."""
-    r2 = 0.0
-    for k in range(pos.shape[1]):
-        d = pos[i, k] - pos[j, k]
-        r2 += d * d
-    return r2
+@njit(cache=True, inline="always")
+def _vec(a, i, dim):
+    """Row i of an (n, dim) array as three scalars (zeros beyond dim)."""
+    return a[i, 0], (a[i, 1] if dim > 1 else 0.0), (a[i, 2] if dim > 2 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def _sep(rij, i, n, dim):
+    """r_ij of the n-th pair of i as three scalars [m]."""
+    return rij[i, n, 0], (rij[i, n, 1] if dim > 1 else 0.0), (rij[i, n, 2] if dim > 2 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def _store(out, i, dim, x, y, z):
+    out[i, 0] = x
+    if dim > 1:
+        out[i, 1] = y
+    if dim > 2:
+        out[i, 2] = z
+
+
+@njit(cache=True, inline="always")
+def _tensor(t, i, dim):
+    """t[i] of an (n, dim, dim) array as nine scalars, row-major (zeros beyond dim)."""
+    t00 = t[i, 0, 0]
+    t01 = t[i, 0, 1] if dim > 1 else 0.0
+    t02 = t[i, 0, 2] if dim > 2 else 0.0
+    t10 = t[i, 1, 0] if dim > 1 else 0.0
+    t11 = t[i, 1, 1] if dim > 1 else 0.0
+    t12 = t[i, 1, 2] if dim > 2 else 0.0
+    t20 = t[i, 2, 0] if dim > 2 else 0.0
+    t21 = t[i, 2, 1] if dim > 2 else 0.0
+    t22 = t[i, 2, 2] if dim > 2 else 0.0
+    return t00, t01, t02, t10, t11, t12, t20, t21, t22
+
+
+@njit(cache=True, inline="always")
+def _store_tensor(out, i, dim, t00, t01, t02, t10, t11, t12, t20, t21, t22):
+    out[i, 0, 0] = t00
+    if dim > 1:
+        out[i, 0, 1] = t01
+        out[i, 1, 0] = t10
+        out[i, 1, 1] = t11
+    if dim > 2:
+        out[i, 0, 2] = t02
+        out[i, 1, 2] = t12
+        out[i, 2, 0] = t20
+        out[i, 2, 1] = t21
+        out[i, 2, 2] = t22
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def shepard_sum(pos, mass, rho, count, index, kern, i0, i1, out):
+def shepard_sum(pairs, mass, rho, i0, i1, out):
     """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
-    w0 = kernel_w(0.0, kern)
+    count, index, rij, fk, wk, w0 = pairs
     for i in prange(i0, i1):
         s = mass[i] / rho[i] * w0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            s += mass[j] / rho[j] * kernel_w(math.sqrt(r2), kern)
+            s += mass[j] / rho[j] * wk[i, n]
         out[i] = s
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def gradient_symmetric(pos, mass, rho, a, count, index, kern, i0, i1, out):
+def density_summation(pairs, mass, i0, i1, out):
+    """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
+    [kg/m^3]; deficient near a free surface, where neighbours are missing."""
+    count, index, rij, fk, wk, w0 = pairs
+    for i in prange(i0, i1):
+        s = mass[i] * w0
+        for n in range(count[i]):
+            s += mass[index[i, n]] * wk[i, n]
+        out[i] = s
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def gradient_symmetric(pairs, mass, rho, a, i0, i1, out):
     """``(1/rho grad A)_i = sum_j m_j (A_i/rho_i^2 + A_j/rho_j^2) grad_i W_ij`` (Eq. 5).
 
     For A = pressure [Pa] the result is an acceleration times -1 [m/s^2]. Pairwise
     antisymmetric, so the total momentum exchanged between particles is zero.
     """
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = out.shape[1]
     for i in prange(i0, i1):
         ai = a[i] / (rho[i] * rho[i])
-        for k in range(dim):
-            out[i, k] = 0.0
+        s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * kernel_f(math.sqrt(r2), kern)
-            for k in range(dim):
-                out[i, k] += f * (pos[i, k] - pos[j, k])
+            f = mass[j] * (ai + a[j] / (rho[j] * rho[j])) * fk[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            s0 += f * r0
+            s1 += f * r1
+            s2 += f * r2
+        _store(out, i, dim, s0, s1, s2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def velocity_gradient(pos, mass, rho, v, count, index, kern, i0, i1, out):
+def velocity_gradient(pairs, mass, rho, v, i0, i1, out):
     """``(grad v)_i[a, b] = d v_a / d x_b = sum_j (m_j/rho_j) (v_j - v_i)_a (grad_i W_ij)_b``
     (the velocity gradient of Eq. 9) [1/s]; ``out`` has shape (n, dim, dim)."""
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = v.shape[1]
     for i in prange(i0, i1):
-        for a_ in range(dim):
-            for b in range(dim):
-                out[i, a_, b] = 0.0
+        u0, u1, u2 = _vec(v, i, dim)
+        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
-            for a_ in range(dim):
-                dv = v[j, a_] - v[i, a_]
-                for b in range(dim):
-                    out[i, a_, b] += f * dv * (pos[i, b] - pos[j, b])
+            f = mass[j] / rho[j] * fk[i, n]
+            w0_, w1_, w2_ = _vec(v, j, dim)
+            d0, d1, d2 = f * (w0_ - u0), f * (w1_ - u1), f * (w2_ - u2)
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            g00 += d0 * r0
+            g01 += d0 * r1
+            g02 += d0 * r2
+            g10 += d1 * r0
+            g11 += d1 * r1
+            g12 += d1 * r2
+            g20 += d2 * r0
+            g21 += d2 * r1
+            g22 += d2 * r2
+        _store_tensor(out, i, dim, g00, g01, g02, g10, g11, g12, g20, g21, g22)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def divergence_symmetric(pos, mass, rho, tau, count, index, kern, i0, i1, out):
+def divergence_symmetric(pairs, mass, rho, tau, i0, i1, out):
     """``(1/rho div tau)_i = sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad_i W_ij`` (Eq. 11).
 
     ``tau`` (n, dim, dim) [Pa]; ``out`` (n, dim) [m/s^2]. Pairwise antisymmetric for symmetric
     tau, so it conserves momentum.
     """
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = out.shape[1]
     for i in prange(i0, i1):
-        ri2 = 1.0 / (rho[i] * rho[i])
-        for k in range(dim):
-            out[i, k] = 0.0
+        c = 1.0 / (rho[i] * rho[i])
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = _tensor(tau, i, dim)
+        s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] * kernel_f(math.sqrt(r2), kern)
-            rj2 = 1.0 / (rho[j] * rho[j])
-            for a_ in range(dim):
-                s = 0.0
-                for b in range(dim):
-                    s += (tau[i, a_, b] * ri2 + tau[j, a_, b] * rj2) * (pos[i, b] - pos[j, b])
-                out[i, a_] += f * s
+            cj = 1.0 / (rho[j] * rho[j])
+            b00, b01, b02, b10, b11, b12, b20, b21, b22 = _tensor(tau, j, dim)
+            f = mass[j] * fk[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            s0 += f * ((a00 * c + b00 * cj) * r0 + (a01 * c + b01 * cj) * r1
+                       + (a02 * c + b02 * cj) * r2)
+            s1 += f * ((a10 * c + b10 * cj) * r0 + (a11 * c + b11 * cj) * r1
+                       + (a12 * c + b12 * cj) * r2)
+            s2 += f * ((a20 * c + b20 * cj) * r0 + (a21 * c + b21 * cj) * r1
+                       + (a22 * c + b22 * cj) * r2)
+        _store(out, i, dim, s0, s1, s2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def continuity_rate(pos, mass, v, count, index, kern, i0, i1, out):
+def continuity_rate(pairs, mass, v, i0, i1, out):
     """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) [kg/m^3/s]."""
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = v.shape[1]
     for i in prange(i0, i1):
+        u0, u1, u2 = _vec(v, i, dim)
         s = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = 0.0
-            dot = 0.0
-            for k in range(dim):
-                d = pos[i, k] - pos[j, k]
-                r2 += d * d
-                dot += (v[i, k] - v[j, k]) * d
-            s += mass[j] * kernel_f(math.sqrt(r2), kern) * dot
+            w0_, w1_, w2_ = _vec(v, j, dim)
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            s += mass[j] * fk[i, n] * ((u0 - w0_) * r0 + (u1 - w1_) * r1 + (u2 - w2_) * r2)
         out[i] = s
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, off):
+def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
     """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.
 
     With ``K_ij = 8 m_j (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + eta^2))`` (< 0),
     writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
     ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
     """
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
     for i in prange(i0, i1):
         sd = 0.0
         so = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            d2 = r0 * r0 + r1 * r1 + r2 * r2
             rs = rho[i] + rho[j]
-            kij = 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2))
+            kij = 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2))
             sd += kij
             so += kij * a[j]
         diag[i] = sd
@@ -151,34 +216,40 @@ def laplacian_split(pos, mass, rho, a, count, index, kern, eta2, i0, i1, diag, o
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def laplacian(pos, mass, rho, a, count, index, kern, eta2, i0, i1, out):
+def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
     for i in prange(i0, i1):
         s = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            d2 = r0 * r0 + r1 * r1 + r2 * r2
             rs = rho[i] + rho[j]
-            s += 8.0 * mass[j] * kernel_f(math.sqrt(r2), kern) * r2 / (rs * rs * (r2 + eta2)) * (a[i] - a[j])
+            s += 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2)) * (a[i] - a[j])
         out[i] = s
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def xsph_velocity(pos, mass, rho, v, count, index, kern, eps, i0, i1, j0, j1, out):
+def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
     """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
     ``[j0, j1)`` only (normally the fluid) [m/s]."""
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = v.shape[1]
     for i in prange(i0, i1):
-        for k in range(dim):
-            out[i, k] = v[i, k]
+        u0, u1, u2 = _vec(v, i, dim)
+        s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
             if j < j0 or j >= j1:
                 continue
-            r2 = _dist2(pos, i, j)
-            f = eps * 2.0 * mass[j] / (rho[i] + rho[j]) * kernel_w(math.sqrt(r2), kern)
-            for k in range(dim):
-                out[i, k] += f * (v[j, k] - v[i, k])
+            f = 2.0 * mass[j] / (rho[i] + rho[j]) * wk[i, n]
+            w0_, w1_, w2_ = _vec(v, j, dim)
+            s0 += f * (w0_ - u0)
+            s1 += f * (w1_ - u1)
+            s2 += f * (w2_ - u2)
+        _store(out, i, dim, u0 + eps * s0, u1 + eps * s1, u2 + eps * s2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -232,38 +303,26 @@ def viscous_stress(d, eta, i0, i1, tau_out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def kernel_sum_gradient(pos, mass, rho, count, index, kern, i0, i1, out):
+def kernel_sum_gradient(pairs, mass, rho, i0, i1, out):
     """Gradient of the kernel sum, ``grad C_i = sum_j (m_j/rho_j) grad_i W_ij`` [1/m]: zero in
     a uniform particle arrangement, pointing towards denser regions (used by particle shifting
     and free-surface normals)."""
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = out.shape[1]
     for i in prange(i0, i1):
-        for k in range(dim):
-            out[i, k] = 0.0
+        s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), kern)
-            for k in range(dim):
-                out[i, k] += f * (pos[i, k] - pos[j, k])
+            f = mass[j] / rho[j] * fk[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            s0 += f * r0
+            s1 += f * r1
+            s2 += f * r2
+        _store(out, i, dim, s0, s1, s2)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def density_summation(pos, mass, count, index, kern, i0, i1, out):
-    """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
-    [kg/m^3]; deficient near a free surface, where neighbours are missing."""
-    w0 = kernel_w(0.0, kern)
-    for i in prange(i0, i1):
-        s = mass[i] * w0
-        for n in range(count[i]):
-            j = index[i, n]
-            r2 = _dist2(pos, i, j)
-            s += mass[j] * kernel_w(math.sqrt(r2), kern)
-        out[i] = s
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def gradient_correction_matrix(pos, mass, rho, count, index, kern, i0, i1, out):
+def gradient_correction_matrix(pairs, mass, rho, i0, i1, out):
     """Kernel-gradient correction (Bonet & Lok 1999): ``out[i] = (M_i^T)^-1`` with the moment
     ``M_i = sum_j (m_j/rho_j) (r_j - r_i) (x) grad_i W_ij`` [-], shape (n, dim, dim), dim 2 or 3.
 
@@ -271,19 +330,23 @@ def gradient_correction_matrix(pos, mass, rho, count, index, kern, i0, i1, out):
     the kernel support is truncated (walls, free surface). A particle whose moment is singular
     (fewer than dim + 1 neighbours not on a line/plane) gets the identity.
     """
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = out.shape[1]
     for i in prange(i0, i1):
-        m = out[i]  # accumulate M^T in place: m[b, a] = M[a, b]
-        for a_ in range(dim):
-            for b in range(dim):
-                m[a_, b] = 0.0
+        # M^T[b, a] = -sum f r_a r_b is symmetric: accumulate its six distinct entries
+        m00 = m01 = m02 = m11 = m12 = m22 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(_dist2(pos, i, j)), kern)
-            for a_ in range(dim):
-                for b in range(dim):
-                    m[b, a_] -= f * (pos[i, a_] - pos[j, a_]) * (pos[i, b] - pos[j, b])
-        _invert_in_place(m, dim)
+            f = -mass[j] / rho[j] * fk[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            m00 += f * r0 * r0
+            m01 += f * r0 * r1
+            m02 += f * r0 * r2
+            m11 += f * r1 * r1
+            m12 += f * r1 * r2
+            m22 += f * r2 * r2
+        _store_tensor(out, i, dim, m00, m01, m02, m01, m11, m12, m02, m12, m22)
+        _invert_in_place(out[i], dim)
 
 
 @njit(cache=True, inline="always")
@@ -322,18 +385,21 @@ def _invert_in_place(m, dim):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def gradient_corrected(pos, mass, rho, a, corr, count, index, kern, i0, i1, out):
+def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, out):
     """Corrected gradient of a scalar, ``(grad A)_i = L_i . sum_j (m_j/rho_j)(A_j - A_i)
     grad_i W_ij`` with ``L = corr`` from :func:`gradient_correction_matrix`; exact for linear
     A [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
-    dim = pos.shape[1]
+    count, index, rij, fk, wk, w0 = pairs
+    dim = out.shape[1]
     for i in prange(i0, i1):
-        for k in range(dim):
-            out[i, k] = 0.0
+        s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(_dist2(pos, i, j)), kern) * (a[j] - a[i])
-            for b in range(dim):
-                g = f * (pos[i, b] - pos[j, b])
-                for k in range(dim):
-                    out[i, k] += corr[i, k, b] * g
+            f = mass[j] / rho[j] * fk[i, n] * (a[j] - a[i])
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            s0 += f * r0
+            s1 += f * r1
+            s2 += f * r2
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = _tensor(corr, i, dim)
+        _store(out, i, dim, c00 * s0 + c01 * s1 + c02 * s2, c10 * s0 + c11 * s1 + c12 * s2,
+               c20 * s0 + c21 * s1 + c22 * s2)

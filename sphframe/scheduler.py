@@ -106,7 +106,7 @@ class Simulation:
         self.skin = pc["skin_over_dx"] * dx
         lo, hi = self._domain()
         self.domain = (lo, hi)
-        self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, lo, hi)
+        self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, lo, hi, kernel=kernel)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
         self._reordered = -10 ** 9
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
@@ -179,6 +179,7 @@ class Simulation:
             available |= set(cls.writes)
             op = cls(params=self.case["steps"][name], ctx=self.ctx)
             op.name = name
+            op.moves = "position" in cls.writes  # its pair geometry must then be recomputed
             ops.append(op)
         for op in ops:
             op.setup(p)
@@ -208,8 +209,11 @@ class Simulation:
         p.position_n[:] = p.position
         p.velocity_n[:] = p.velocity
         self.ctx.t_s = self.t
+        self.nbrs.moved()  # the boundaries may have moved particles at the end of the last step
         for op in self.ops:
             p = op(p, self.nbrs, dt)
+            if op.moves:
+                self.nbrs.moved()
         self.boundaries.move(p, self.t, dt)
         self.corrected += self.boundaries.enforce(p)
         self.t += dt

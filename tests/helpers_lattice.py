@@ -23,11 +23,13 @@ def interior(pos: np.ndarray, lo, hi, margin: float) -> np.ndarray:
     return np.all((pos > lo + margin) & (pos < hi - margin), axis=1)
 
 
-def build_table(pos: np.ndarray, radius: float, lo=None, hi=None, width: int = 48) -> NeighbourList:
-    """A NeighbourList over the bounding box of ``pos`` (or ``lo``/``hi``), already built."""
+def build_table(pos: np.ndarray, radius: float, lo=None, hi=None, width: int = 48,
+                kernel=None) -> NeighbourList:
+    """A NeighbourList over the bounding box of ``pos`` (or ``lo``/``hi``), already built;
+    with a ``kernel``, ``nl.pairs(pos)`` gives the operators' pair table."""
     lo = pos.min(axis=0) if lo is None else lo
     hi = pos.max(axis=0) if hi is None else hi
-    nl = NeighbourList(pos.shape[1], len(pos), radius, lo, hi, width=width)
+    nl = NeighbourList(pos.shape[1], len(pos), radius, lo, hi, width=width, kernel=kernel)
     nl.build(pos)
     return nl
 

@@ -173,3 +173,18 @@ def test_vectorised_helper_matches_compiled_kernel(name):
     got = k.w(r)
     assert got.shape == r.shape
     np.testing.assert_array_equal(got, w(r, k.tuple))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fused_kernel_matches_separate_f_and_w(name):
+    # the branch-free (F, W) used to fill the pair table is the same function as F and W,
+    # on both sides of the break at q = 1, at 0, at the support edge and beyond it
+    from sphframe.kernels import kernel_fw
+
+    for dim in (2, 3):
+        kern = Kernel(name, dim, H).tuple
+        for r in np.r_[np.linspace(0.0, 2.2 * H, 89), H, 2.0 * H, 1e-12 * H]:
+            fr, wr = kernel_fw(float(r), kern)
+            assert wr == pytest.approx(kernel_w(float(r), kern), rel=1e-13, abs=1e-15 / H ** dim)
+            assert fr == pytest.approx(kernel_f(float(r), kern), rel=1e-13,
+                                       abs=1e-15 / H ** (dim + 2))

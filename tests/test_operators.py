@@ -31,7 +31,8 @@ class Set:
         self.n = len(pos)
         self.kernel = Kernel(name, 2, H)
         self.kern = self.kernel.tuple
-        self.nl = build_table(pos, self.kernel.support)
+        self.nl = build_table(pos, self.kernel.support, kernel=self.kernel)
+        self.pairs = self.nl.pairs(pos)
         self.count, self.index = self.nl.count, self.nl.index
         self.i, self.j = pairs(self.nl)
         self.rij, self.r, self.w, self.f = pair_geometry(pos, self.i, self.j, self.kern)
@@ -88,7 +89,7 @@ def moment(s):
 def test_shepard_sum_matches_lattice_value_and_is_one(lattice):
     s = lattice
     out = np.empty(s.n)
-    op.shepard_sum(s.pos, s.mass, s.rho, s.count, s.index, s.kern, 0, s.n, out)
+    op.shepard_sum(s.pairs, s.mass, s.rho, 0, s.n, out)
     o = np.arange(-4, 5) * DX
     x, y = np.meshgrid(o, o, indexing="ij")
     lattice_value = DX * DX * s.kernel.w(np.hypot(x, y)).sum()  # includes the self term
@@ -102,10 +103,11 @@ def test_shepard_sum_matches_lattice_value_and_is_one(lattice):
 def test_shepard_sum_of_isolated_particle_is_self_term():
     pos = np.array([[0.0, 0.0], [10.0, 10.0]])
     mass, rho = np.array([2.0, 3.0]), np.array([1000.0, 990.0])
-    kern = Kernel("cubic_spline", 2, H).tuple
-    nl = build_table(pos, 2 * H)
+    kernel = Kernel("cubic_spline", 2, H)
+    kern = kernel.tuple
+    nl = build_table(pos, 2 * H, kernel=kernel)
     out = np.empty(2)
-    op.shepard_sum(pos, mass, rho, nl.count, nl.index, kern, 0, 2, out)
+    op.shepard_sum(nl.pairs(pos), mass, rho, 0, 2, out)
     np.testing.assert_allclose(out, mass / rho * kernel_w(0.0, kern), rtol=1e-15)
 
 
@@ -122,7 +124,7 @@ def test_velocity_gradient_of_linear_field_is_exact(lattice):
     s = lattice
     v = np.ascontiguousarray(s.pos @ G.T)  # v = G x, so d v_a / d x_b = G_ab
     out = np.empty((s.n, 2, 2))
-    op.velocity_gradient(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0, s.n, out)
+    op.velocity_gradient(s.pairs, s.mass, s.rho, v, 0, s.n, out)
     m = moment(s)[s.inner]
     # exact for linear fields up to round-off, given the lattice moment ...
     np.testing.assert_allclose(out[s.inner], G @ m, rtol=0, atol=1e-10 * np.abs(G).max())
@@ -136,7 +138,7 @@ def test_continuity_rate_of_linear_field(lattice):
     s = lattice
     v = np.ascontiguousarray(s.pos @ G.T)
     out = np.empty(s.n)
-    op.continuity_rate(s.pos, s.mass, v, s.count, s.index, s.kern, 0, s.n, out)
+    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, out)
     m = moment(s)[s.inner]
     # sum_j m_j (G r_ij) . F r_ij = -rho0 G : M   (D rho/Dt = -rho div v)
     expected = -RHO0 * np.einsum("ab,nab->n", G, m)
@@ -149,7 +151,7 @@ def test_continuity_rate_of_rigid_rotation_is_zero(lattice):
     omega = 1.7
     v = np.ascontiguousarray(s.pos @ np.array([[0.0, -omega], [omega, 0.0]]).T)
     out = np.empty(s.n)
-    op.continuity_rate(s.pos, s.mass, v, s.count, s.index, s.kern, 0, s.n, out)
+    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, out)
     scale = RHO0 * omega  # size of the individual terms
     assert np.abs(out[s.inner]).max() < 1e-10 * scale
 
@@ -159,7 +161,7 @@ def test_gradient_symmetric_of_linear_field_on_lattice(lattice):
     a_vec, b0 = np.array([2.0e3, -5.0e2]), 1.0e4
     a = s.pos @ a_vec + b0
     out = np.empty((s.n, 2))
-    op.gradient_symmetric(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, 0, s.n, out)
+    op.gradient_symmetric(s.pairs, s.mass, s.rho, a, 0, s.n, out)
     m = moment(s)[s.inner]
     # (A_i + A_j)/rho^2 = (2 A_i + (A_j - A_i))/rho^2: the 2 A_i part cancels on a symmetric
     # support, the rest is M^T a / rho
@@ -174,7 +176,7 @@ def test_gradient_symmetric_of_constant_is_zero_in_interior(lattice):
     s = lattice
     a = np.full(s.n, 1.0e5)
     out = np.empty((s.n, 2))
-    op.gradient_symmetric(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, 0, s.n, out)
+    op.gradient_symmetric(s.pairs, s.mass, s.rho, a, 0, s.n, out)
     scale = 2 * 1.0e5 / RHO0 * 20 * np.abs(s.f * s.r).max() * DX * DX
     assert np.abs(out[s.inner]).max() < 1e-12 * scale
     # but not at the free edge (where the missing half of the support pushes outward)
@@ -189,7 +191,7 @@ def test_laplacian_of_quadratic_is_4_over_rho(which, tol, request):
     s = request.getfixturevalue(which)
     a = (s.pos ** 2).sum(axis=1)
     out = np.empty(s.n)
-    op.laplacian(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, out)
+    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
     np.testing.assert_allclose(out[s.inner] * RHO0 / 4.0, 1.0, rtol=tol)
 
 
@@ -198,8 +200,8 @@ def test_laplacian_of_linear_field_is_zero(lattice):
     a = s.pos @ np.array([3.0, -7.0]) + 11.0
     out = np.empty(s.n)
     diag, off = np.empty(s.n), np.empty(s.n)
-    op.laplacian(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, out)
-    op.laplacian_split(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, diag, off)
+    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
+    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
     # size of the individual terms K_ij (A_i - A_j), |A_i - A_j| <= |grad A| 2h
     scale = np.abs(diag) * np.hypot(3.0, 7.0) * 2 * H
     assert np.all(np.abs(out[s.inner]) < 1e-12 * scale[s.inner])
@@ -209,15 +211,15 @@ def test_laplacian_split_recombines_to_laplacian(disordered):
     s = disordered
     a = s.rng.normal(0.0, 1.0e4, s.n)
     out, diag, off = np.empty(s.n), np.empty(s.n), np.empty(s.n)
-    op.laplacian(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, out)
-    op.laplacian_split(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, diag, off)
+    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
+    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
     assert np.all(diag[s.count > 0] < 0.0)  # K_ij < 0: diagonally dominant sign
     scale = np.abs(diag * a) + np.abs(off)
     np.testing.assert_allclose(diag * a - off, out, rtol=0, atol=1e-12 * scale.max())
     # and diag itself is the split of A = 1
     ones = np.ones(s.n)
     d1, o1 = np.empty(s.n), np.empty(s.n)
-    op.laplacian_split(s.pos, s.mass, s.rho, ones, s.count, s.index, s.kern, ETA2, 0, s.n, d1, o1)
+    op.laplacian_split(s.pairs, s.mass, s.rho, ones, ETA2, 0, s.n, d1, o1)
     np.testing.assert_allclose(o1, d1, rtol=1e-14)
     np.testing.assert_array_equal(d1, diag)
 
@@ -234,43 +236,42 @@ def test_operators_match_numpy_transcription(disordered):
     v = rng.normal(0.0, 1.0, (n, 2))
     tau = rng.normal(0.0, 10.0, (n, 2, 2))
     tau = 0.5 * (tau + tau.transpose(0, 2, 1))
-    args = (s.count, s.index, s.kern)
 
     def close(got, ref):
         scale = np.abs(ref).max()
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * scale)
 
     out = np.empty(n)
-    op.shepard_sum(s.pos, m, rho, *args, 0, n, out)
+    op.shepard_sum(s.pairs, m, rho, 0, n, out)
     close(out, m / rho * kernel_w(0.0, s.kern) + s.per_particle((m / rho)[j] * w))
 
     out = np.empty((n, 2))
-    op.gradient_symmetric(s.pos, m, rho, a, *args, 0, n, out)
+    op.gradient_symmetric(s.pairs, m, rho, a, 0, n, out)
     c = m[j] * (a[i] / rho[i] ** 2 + a[j] / rho[j] ** 2) * f
     close(out, s.per_particle(c[:, None] * rij))
 
     out = np.empty((n, 2, 2))
-    op.velocity_gradient(s.pos, m, rho, v, *args, 0, n, out)
+    op.velocity_gradient(s.pairs, m, rho, v, 0, n, out)
     c = (m / rho)[j] * f
     close(out, s.per_particle(c[:, None, None] * (v[j] - v[i])[:, :, None] * rij[:, None, :]))
 
     out = np.empty((n, 2))
-    op.divergence_symmetric(s.pos, m, rho, tau, *args, 0, n, out)
+    op.divergence_symmetric(s.pairs, m, rho, tau, 0, n, out)
     t = tau[i] / rho[i, None, None] ** 2 + tau[j] / rho[j, None, None] ** 2
     close(out, s.per_particle((m[j] * f)[:, None] * np.einsum("pab,pb->pa", t, rij)))
 
     out = np.empty(n)
-    op.continuity_rate(s.pos, m, v, *args, 0, n, out)
+    op.continuity_rate(s.pairs, m, v, 0, n, out)
     close(out, s.per_particle(m[j] * f * ((v[i] - v[j]) * rij).sum(axis=1)))
 
     out = np.empty(n)
-    op.laplacian(s.pos, m, rho, a, *args, ETA2, 0, n, out)
+    op.laplacian(s.pairs, m, rho, a, ETA2, 0, n, out)
     k = 8 * m[j] * f * s.r ** 2 / ((rho[i] + rho[j]) ** 2 * (s.r ** 2 + ETA2))
     close(out, s.per_particle(k * (a[i] - a[j])))
 
     eps = 0.5
     out = np.empty((n, 2))
-    op.xsph_velocity(s.pos, m, rho, v, *args, eps, 0, n, 0, n, out)
+    op.xsph_velocity(s.pairs, m, rho, v, eps, 0, n, 0, n, out)
     c = eps * 2 * m[j] / (rho[i] + rho[j]) * w
     close(out, v + s.per_particle(c[:, None] * (v[j] - v[i])))
 
@@ -287,7 +288,7 @@ def test_gradient_symmetric_conserves_momentum(disordered):
     s = disordered
     p = s.rng.normal(1.0e4, 3.0e3, s.n)
     out = np.empty((s.n, 2))
-    op.gradient_symmetric(s.pos, s.mass, s.rho, p, s.count, s.index, s.kern, 0, s.n, out)
+    op.gradient_symmetric(s.pairs, s.mass, s.rho, p, 0, s.n, out)
     total = (s.mass[:, None] * out).sum(axis=0)
     c = s.mass[s.j] * (p[s.i] / s.rho[s.i] ** 2 + p[s.j] / s.rho[s.j] ** 2)
     assert np.abs(total).max() < 1e-13 * pair_scale(s, c)
@@ -298,7 +299,7 @@ def test_divergence_symmetric_conserves_momentum(disordered):
     tau = s.rng.normal(0.0, 50.0, (s.n, 2, 2))
     tau = np.ascontiguousarray(0.5 * (tau + tau.transpose(0, 2, 1)))
     out = np.empty((s.n, 2))
-    op.divergence_symmetric(s.pos, s.mass, s.rho, tau, s.count, s.index, s.kern, 0, s.n, out)
+    op.divergence_symmetric(s.pairs, s.mass, s.rho, tau, 0, s.n, out)
     total = (s.mass[:, None] * out).sum(axis=0)
     c = s.mass[s.j] * np.abs(tau).max() * 2 * 2 / s.rho.min() ** 2
     assert np.abs(out).max() > 0
@@ -314,10 +315,10 @@ def test_viscous_pipeline_conserves_momentum(disordered):
     tau = np.empty((n, 2, 2))
     acc = np.empty((n, 2))
     eta = np.full(n, 1.0e-3)
-    op.velocity_gradient(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0, n, grad)
+    op.velocity_gradient(s.pairs, s.mass, s.rho, v, 0, n, grad)
     op.strain_rate(grad, 0, n, d, gamma)
     op.viscous_stress(d, eta, 0, n, tau)
-    op.divergence_symmetric(s.pos, s.mass, s.rho, tau, s.count, s.index, s.kern, 0, n, acc)
+    op.divergence_symmetric(s.pairs, s.mass, s.rho, tau, 0, n, acc)
     total = (s.mass[:, None] * acc).sum(axis=0)
     c = s.mass[s.j] * np.abs(tau).max() * 2 * 2 / s.rho.min() ** 2
     assert np.abs(acc).max() > 0
@@ -330,7 +331,7 @@ def test_xsph_with_zero_eps_returns_v_exactly(disordered):
     s = disordered
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0.0, 0, s.n, 0, s.n, out)
+    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.0, 0, s.n, 0, s.n, out)
     np.testing.assert_array_equal(out, v)
 
 
@@ -338,7 +339,7 @@ def test_xsph_leaves_uniform_velocity_unchanged(disordered):
     s = disordered
     v = np.tile([0.37, -1.25], (s.n, 1))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0.5, 0, s.n, 0, s.n, out)
+    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
     np.testing.assert_array_equal(out, v)
 
 
@@ -348,7 +349,7 @@ def test_xsph_conserves_momentum_of_closed_set(disordered):
     s = disordered
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0.5, 0, s.n, 0, s.n, out)
+    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
     p0 = (s.mass[:, None] * v).sum(axis=0)
     p1 = (s.mass[:, None] * out).sum(axis=0)
     assert np.abs(out - v).max() > 1e-3  # the correction is not trivially zero
@@ -361,7 +362,7 @@ def test_xsph_ignores_neighbours_outside_j_range(disordered):
     n_fluid = s.n // 2
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0.5, 0, n_fluid, 0,
+    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, n_fluid, 0,
                      n_fluid, out)
     keep = (s.i < n_fluid) & (s.j < n_fluid)
     i, j = s.i[keep], s.j[keep]
@@ -378,14 +379,14 @@ def test_operators_write_only_rows_in_range(disordered):
     i0, i1 = 37, 211
     a = s.rng.normal(0.0, 1.0, s.n)
     full, part = np.empty((s.n, 2)), np.full((s.n, 2), 12345.0)
-    op.gradient_symmetric(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, 0, s.n, full)
-    op.gradient_symmetric(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, i0, i1, part)
+    op.gradient_symmetric(s.pairs, s.mass, s.rho, a, 0, s.n, full)
+    op.gradient_symmetric(s.pairs, s.mass, s.rho, a, i0, i1, part)
     np.testing.assert_array_equal(part[i0:i1], full[i0:i1])
     assert np.all(part[:i0] == 12345.0) and np.all(part[i1:] == 12345.0)
 
     full, part = np.empty(s.n), np.full(s.n, -1.0)
-    op.laplacian(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, 0, s.n, full)
-    op.laplacian(s.pos, s.mass, s.rho, a, s.count, s.index, s.kern, ETA2, i0, i1, part)
+    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, full)
+    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, i0, i1, part)
     np.testing.assert_array_equal(part[i0:i1], full[i0:i1])
     assert np.all(part[:i0] == -1.0) and np.all(part[i1:] == -1.0)
 
@@ -403,8 +404,8 @@ def test_results_do_not_depend_on_thread_count(disordered):
             numba.set_num_threads(threads)
             g = np.empty((s.n, 2))
             gv = np.empty((s.n, 2, 2))
-            op.gradient_symmetric(s.pos, s.mass, s.rho, p, s.count, s.index, s.kern, 0, s.n, g)
-            op.velocity_gradient(s.pos, s.mass, s.rho, v, s.count, s.index, s.kern, 0, s.n, gv)
+            op.gradient_symmetric(s.pairs, s.mass, s.rho, p, 0, s.n, g)
+            op.velocity_gradient(s.pairs, s.mass, s.rho, v, 0, s.n, gv)
             results.append((g, gv))
     finally:
         numba.set_num_threads(old)
@@ -448,7 +449,7 @@ def test_vector_helpers_touch_only_rows_in_range():
 def test_kernel_sum_gradient_vanishes_inside_and_points_inward_at_edges(lattice):
     s = lattice
     out = np.empty((s.n, 2))
-    op.kernel_sum_gradient(s.pos, s.mass, s.rho, s.count, s.index, s.kern, 0, s.n, out)
+    op.kernel_sum_gradient(s.pairs, s.mass, s.rho, 0, s.n, out)
     ref = s.per_particle(((s.mass / s.rho)[s.j] * s.f)[:, None] * s.rij)
     scale = 20 * np.abs(s.f * s.r).max() * DX * DX
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12 * scale)
@@ -468,8 +469,8 @@ def test_corrected_gradient_of_linear_field_is_exact_everywhere(where, request):
     a = s.pos @ c + b0
     corr = np.empty((s.n, 2, 2))
     out = np.empty((s.n, 2))
-    op.gradient_correction_matrix(s.pos, s.mass, s.rho, s.count, s.index, s.kern, 0, s.n, corr)
-    op.gradient_corrected(s.pos, s.mass, s.rho, a, corr, s.count, s.index, s.kern, 0, s.n, out)
+    op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, corr)
+    op.gradient_corrected(s.pairs, s.mass, s.rho, a, corr, 0, s.n, out)
     np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-9 * np.abs(c).max())
     # and the raw (uncorrected) form is off by the lattice moment, more so at the edges
     raw = np.einsum("nab,nb->na", np.linalg.inv(corr), out)
@@ -486,10 +487,11 @@ def test_gradient_correction_3d_linear_field_exact():
     pos = np.ascontiguousarray(pos + rng.uniform(-0.2, 0.2, pos.shape) * dx)
     n = len(pos)
     mass, rho = np.full(n, RHO0 * dx ** 3), np.full(n, RHO0)
-    kern = Kernel("cubic_spline", 3, 1.3 * dx).tuple
-    nl = build_table(pos, 2.6 * dx)
+    kernel = Kernel("cubic_spline", 3, 1.3 * dx)
+    nl = build_table(pos, 2.6 * dx, kernel=kernel)
+    pairs = nl.pairs(pos)
     c = np.array([1.0, -2.0, 3.0])
     corr, out = np.empty((n, 3, 3)), np.empty((n, 3))
-    op.gradient_correction_matrix(pos, mass, rho, nl.count, nl.index, kern, 0, n, corr)
-    op.gradient_corrected(pos, mass, rho, pos @ c, corr, nl.count, nl.index, kern, 0, n, out)
+    op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
+    op.gradient_corrected(pairs, mass, rho, pos @ c, corr, 0, n, out)
     np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-10)

@@ -64,15 +64,13 @@ class Viscosity(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        kern = self.ctx.kernel.tuple
+        pairs = nbrs.pairs(p.position)  # at r^n
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
-        sph.velocity_gradient(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
-                              kern, 0, p.n, self.grad)
+        sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
         sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
         sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
-        sph.divergence_symmetric(p.position, p.mass, p.density, self.tau, nbrs.count, nbrs.index,
-                                 kern, a, b, self.acc)
+        sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 
@@ -126,17 +124,15 @@ class Continuity(Operator):
         self.rho_ref = self.ctx.rho0_kg_m3 * lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
 
     def __call__(self, p, nbrs, dt):
-        kern = self.ctx.kernel.tuple
-        sph.continuity_rate(p.position, p.mass, p.velocity, nbrs.count, nbrs.index,
-                            kern, 0, p.n, self.rate)
+        pairs = nbrs.pairs(p.position)  # at r*
+        sph.continuity_rate(pairs, p.mass, p.velocity, 0, p.n, self.rate)
         if self.p["carry_density"]:
             sph.axpy(p.density, dt, self.rate, 0, p.n)
         else:
             sph.affine(p.density, self.ctx.rho0_kg_m3, dt, self.rate, 0, p.n)
         if self.p["density_relaxation"] > 0.0:
             a, b = _fluid(p)
-            sph.density_summation(p.position, p.mass, nbrs.count, nbrs.index, kern, a, b,
-                                  self.rho_sum)
+            sph.density_summation(pairs, p.mass, a, b, self.rho_sum)
             _relax_towards_lattice(p.density, self.rho_sum, self.rho_ref,
                                    self.p["density_relaxation"], a, b)
         return p
@@ -204,15 +200,14 @@ class PressureExplicit(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        kern = self.ctx.kernel.tuple
+        pairs = nbrs.pairs(p.position)
         flag = p["free_surface"]
-        sph.shepard_sum(p.position, p.mass, p.density, nbrs.count, nbrs.index, kern, a, b,
-                        self.shepard)
+        sph.shepard_sum(pairs, p.mass, p.density, a, b, self.shepard)
         _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
         n = self.n_solved
         for _ in range(self.p["sweeps"]):
-            sph.laplacian_split(p.position, p.mass, p.density, p.pressure, nbrs.count,
-                                nbrs.index, kern, self.eta2, 0, n, self.diag, self.off)
+            sph.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
+                                self.diag, self.off)
             _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
@@ -231,8 +226,8 @@ class PressureCorrection(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.gradient_symmetric(p.position, p.mass, p.density, p.pressure, nbrs.count, nbrs.index,
-                               self.ctx.kernel.tuple, a, b, self.acc)
+        sph.gradient_symmetric(nbrs.pairs(p.position), p.mass, p.density, p.pressure, a, b,
+                               self.acc)
         sph.axpy(p.velocity, -dt, self.acc, a, b)
         return p
 
@@ -248,8 +243,8 @@ class XSPH(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.xsph_velocity(p.position, p.mass, p.density, p.velocity, nbrs.count, nbrs.index,
-                          self.ctx.kernel.tuple, self.p["epsilon"], a, b, a, b, p["velocity_xsph"])
+        sph.xsph_velocity(nbrs.pairs(p.position), p.mass, p.density, p.velocity,
+                          self.p["epsilon"], a, b, a, b, p["velocity_xsph"])
         return p
 
 
@@ -310,8 +305,7 @@ class Shifting(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.kernel_sum_gradient(p.position, p.mass, p.density, nbrs.count, nbrs.index,
-                                self.ctx.kernel.tuple, a, b, self.grad)
+        sph.kernel_sum_gradient(nbrs.pairs(p.position), p.mass, p.density, a, b, self.grad)
         _shift(p.position, p.velocity, self.grad, p["free_surface"], self.p["A"] * self.ctx.h_m,
                self.p["u_min_m_s"], dt, self.p["max_shift_over_dx"] * self.ctx.dx_m, a, b)
         return p
