@@ -52,32 +52,45 @@ def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor, spos):
 
 @njit(cache=True, parallel=True)
 def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, count, worst):
-    """Fill ``index``/``count``; return the largest neighbour count found (may exceed width)."""
+    """Fill ``index``/``count``; return the largest neighbour count found (may exceed width).
+
+    ``offsets`` are the neighbour-cell offsets of the leading dim - 1 axes; along the last
+    axis the three cells c-1, c, c+1 are consecutive in the cell order, so each offset is one
+    contiguous run of ``spos``.
+    """
     n, dim = pos.shape
     width = index.shape[1]
+    last = dim - 1
+    nl = ncell[last]
     for i in prange(n):
         cnt = 0
+        x0 = pos[i, 0]
+        x1 = pos[i, 1] if dim > 1 else 0.0
+        x2 = pos[i, 2] if dim > 2 else 0.0
         # the home cell's coordinates as scalars (no per-particle array allocation), dim <= 3
-        h0 = _cell_coord(pos[i, 0], lo[0], inv_cell, ncell[0])
-        h1 = _cell_coord(pos[i, 1], lo[1], inv_cell, ncell[1]) if dim > 1 else 0
-        h2 = _cell_coord(pos[i, 2], lo[2], inv_cell, ncell[2]) if dim > 2 else 0
+        h0 = _cell_coord(x0, lo[0], inv_cell, ncell[0])
+        h1 = _cell_coord(x1, lo[1], inv_cell, ncell[1]) if dim > 1 else 0
+        h2 = _cell_coord(x2, lo[2], inv_cell, ncell[2]) if dim > 2 else 0
+        hl = h0 if last == 0 else (h1 if last == 1 else h2)
+        l0 = max(hl - 1, 0)
+        l1 = min(hl + 1, nl - 1)
         for o in range(offsets.shape[0]):
             c = 0
             inside = True
-            for k in range(dim):
-                ck = (h0 if k == 0 else (h1 if k == 1 else h2)) + offsets[o, k]
+            for k in range(last):
+                ck = (h0 if k == 0 else h1) + offsets[o, k]
                 if ck < 0 or ck >= ncell[k]:
                     inside = False
                     break
                 c = c * ncell[k] + ck
             if not inside:
                 continue
-            for s in range(cell_start[c], cell_start[c + 1]):
-                d2 = 0.0
-                for k in range(dim):
-                    d = pos[i, k] - spos[s, k]
-                    d2 += d * d
-                if d2 < r2:
+            c *= nl
+            for s in range(cell_start[c + l0], cell_start[c + l1 + 1]):
+                d0 = x0 - spos[s, 0]
+                d1 = x1 - spos[s, 1] if dim > 1 else 0.0
+                d2 = x2 - spos[s, 2] if dim > 2 else 0.0
+                if d0 * d0 + d1 * d1 + d2 * d2 < r2:
                     j = order[s]
                     if j == i:
                         continue
@@ -170,7 +183,9 @@ class NeighbourList:
         self.inv_cell = (1.0 - 1e-9) / self.radius
         self.ncell = np.maximum(1, np.ceil((hi - self.lo) * self.inv_cell).astype(np.int64) + 1)
         ncells = int(np.prod(self.ncell))
-        self.offsets = np.array(list(itertools.product((-1, 0, 1), repeat=dim)), dtype=np.int64)
+        # offsets of the leading axes only; the search scans the last axis as one run
+        lead = list(itertools.product((-1, 0, 1), repeat=dim - 1))
+        self.offsets = np.array(lead, dtype=np.int64).reshape(len(lead), dim - 1)
         self.cell_of = np.empty(n, dtype=np.int64)
         self.cell_start = np.empty(ncells + 1, dtype=np.int64)
         self.cursor = np.empty(ncells, dtype=np.int64)

@@ -31,6 +31,15 @@ def test_random_points_in_box_3d():
     assert_exact(nl, pos, 0.15)
 
 
+def test_random_points_on_a_line_1d():
+    # one dimension: the search is a single contiguous run of cells
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0.0, 1.0, (300, 1))
+    nl = build_table(pos, 0.03, lo=(0.0,), hi=(1.0,))
+    assert nl.count.max() > 3
+    assert_exact(nl, pos, 0.03)
+
+
 @pytest.mark.parametrize("radius_over_dx", (1.0, 2.0, 2.6))
 def test_regular_lattice_with_points_on_cell_boundaries(radius_over_dx):
     # lo = 0 and spacing dx = radius / k put whole rows of points exactly on cell faces, and
