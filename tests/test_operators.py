@@ -495,3 +495,33 @@ def test_gradient_correction_3d_linear_field_exact():
     op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
     op.gradient_corrected(pairs, mass, rho, pos @ c, corr, 0, n, out)
     np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-10)
+
+
+def test_3d_velocity_gradient_linear_field_and_stress_divergence_conserves_momentum():
+    # the general-dimension loops (2-D has its own compiled loop): grad v of v = G x equals
+    # G M_i at every particle, M_i the kernel moment (exact for linear fields, edges included);
+    # the stress divergence of a random symmetric tau exchanges no total momentum
+    from helpers_lattice import build_table, square_lattice
+    from sphframe.kernels import Kernel
+
+    dx = 0.1
+    pos = square_lattice(7, dx, dim=3)
+    rng = np.random.default_rng(4)
+    pos = np.ascontiguousarray(pos + rng.uniform(-0.2, 0.2, pos.shape) * dx)
+    n = len(pos)
+    mass, rho = RHO0 * dx ** 3 * rng.uniform(0.9, 1.1, n), RHO0 * rng.uniform(0.95, 1.05, n)
+    kernel = Kernel("cubic_spline", 3, 1.3 * dx)
+    pairs = build_table(pos, 2.6 * dx, kernel=kernel).pairs(pos)
+    g3 = np.array([[0.3, -1.2, 0.5], [0.7, 2.0, -0.4], [-1.1, 0.2, 0.9]])
+    grad, corr = np.empty((n, 3, 3)), np.empty((n, 3, 3))
+    op.velocity_gradient(pairs, mass, rho, np.ascontiguousarray(pos @ g3.T), 0, n, grad)
+    op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
+    m = np.linalg.inv(corr).transpose(0, 2, 1)
+    np.testing.assert_allclose(grad, g3 @ m, rtol=0, atol=1e-10 * np.abs(g3).max())
+    tau = rng.normal(0.0, 10.0, (n, 3, 3))
+    tau = np.ascontiguousarray(tau + tau.transpose(0, 2, 1))
+    acc = np.empty((n, 3))
+    op.divergence_symmetric(pairs, mass, rho, tau, 0, n, acc)
+    total = (mass[:, None] * acc).sum(axis=0)
+    assert np.abs(total).max() < 1e-12 * (mass[:, None] * np.abs(acc)).sum()
+    assert np.abs(acc).max() > 0.0
