@@ -130,8 +130,13 @@ class Boundary:
     def move(self, particles, t: float, dt: float) -> None:
         """Move boundary particles to time ``t + dt`` (moving walls only)."""
 
-    def update_pressure(self, particles) -> None:
-        """Set the pressure of particles on which the pressure equation is not solved."""
+    def update_pressure(self, particles, nbrs, dt: float) -> None:
+        """Set the pressure of particles on which the pressure equation is not solved.
+
+        Called by pressure solvers after each sweep of the step ``dt`` [s], with the neighbour
+        table (its ``nbrs.pairs(particles.position)`` is the pair table the solver uses);
+        ``particles.velocity`` is then the intermediate velocity v** of the projection.
+        """
 
     def enforce(self, particles) -> int:
         """Last-resort no-penetration: put back fluid that crossed the boundary; return how many."""
@@ -156,9 +161,9 @@ class BoundarySet:
         for b in self.items:
             b.move(particles, t, dt)
 
-    def update_pressure(self, particles):
+    def update_pressure(self, particles, nbrs, dt):
         for b in self.items:
-            b.update_pressure(particles)
+            b.update_pressure(particles, nbrs, dt)
 
     def enforce(self, particles) -> int:
         return sum(b.enforce(particles) for b in self.items)

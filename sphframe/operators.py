@@ -229,8 +229,9 @@ def divergence_symmetric(pairs, mass, rho, tau, i0, i1, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def continuity_rate(pairs, mass, v, i0, i1, out):
-    """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) [kg/m^3/s]."""
+def continuity_rate(pairs, mass, v, i0, i1, j0, j1, out):
+    """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) over neighbours j in
+    ``[j0, j1)`` only (all particles: ``0, n``) [kg/m^3/s]."""
     count, index, rij, fk, wk, w0 = pairs
     dim = v.shape[1]
     for i in prange(i0, i1):
@@ -238,6 +239,8 @@ def continuity_rate(pairs, mass, v, i0, i1, out):
         s = 0.0
         for n in range(count[i]):
             j = index[i, n]
+            if j < j0 or j >= j1:
+                continue
             w0_, w1_, w2_ = _vec(v, j, dim)
             r0, r1, r2 = _sep(rij, i, n, dim)
             s += mass[j] * fk[i, n] * ((u0 - w0_) * r0 + (u1 - w1_) * r1 + (u2 - w2_) * r2)

@@ -138,7 +138,7 @@ def test_continuity_rate_of_linear_field(lattice):
     s = lattice
     v = np.ascontiguousarray(s.pos @ G.T)
     out = np.empty(s.n)
-    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, out)
+    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, 0, s.n, out)
     m = moment(s)[s.inner]
     # sum_j m_j (G r_ij) . F r_ij = -rho0 G : M   (D rho/Dt = -rho div v)
     expected = -RHO0 * np.einsum("ab,nab->n", G, m)
@@ -151,7 +151,7 @@ def test_continuity_rate_of_rigid_rotation_is_zero(lattice):
     omega = 1.7
     v = np.ascontiguousarray(s.pos @ np.array([[0.0, -omega], [omega, 0.0]]).T)
     out = np.empty(s.n)
-    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, out)
+    op.continuity_rate(s.pairs, s.mass, v, 0, s.n, 0, s.n, out)
     scale = RHO0 * omega  # size of the individual terms
     assert np.abs(out[s.inner]).max() < 1e-10 * scale
 
@@ -261,7 +261,7 @@ def test_operators_match_numpy_transcription(disordered):
     close(out, s.per_particle((m[j] * f)[:, None] * np.einsum("pab,pb->pa", t, rij)))
 
     out = np.empty(n)
-    op.continuity_rate(s.pairs, m, v, 0, n, out)
+    op.continuity_rate(s.pairs, m, v, 0, n, 0, n, out)
     close(out, s.per_particle(m[j] * f * ((v[i] - v[j]) * rij).sum(axis=1)))
 
     out = np.empty(n)

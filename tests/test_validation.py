@@ -91,13 +91,40 @@ def test_still_tank_spurious_velocity_regression_guard(still):
     assert late < 0.08, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: spurious velocities of the explicit "
-                   "one-sweep scheme reach ~5 % of sqrt(gH) (docs/validation.md)")
+@pytest.mark.xfail(strict=True, reason="known limitation: with the paper's symmetric pressure "
+                   "gradient the square lattice rearranges under the hydrostatic load and max |v| "
+                   "reaches ~5 % of sqrt(gH), with or without the pressure solve "
+                   "(docs/validation.md)")
 def test_still_tank_spurious_velocity_below_1_percent(still):
     res, rec = still
     t = np.array(rec.t)
     late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
     assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
+
+
+def test_still_tank_corrected_gradient_variant_stays_below_1_percent(tmp_path):
+    # The experimental variant of docs/validation.md: corrected pressure gradient, extrapolated
+    # wall pressure with the fluid-only divergence, shifting with a velocity floor. It holds the
+    # tank at rest to 2 s (about 0.2 % of sqrt(gH)); later (t > 3 s) a top-corner instability
+    # grows, and it fails the dam break, so it is not the default.
+    steps = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
+             "pressure_correction", "xsph", "move_final", "shifting"]
+    res, rec = _run("still_tank", tmp_path, tf=2.0, scheme__steps=steps,
+                    boundaries__tank__wall_pressure="extrapolated",
+                    steps__continuity__boundary_flux=False,
+                    steps__pressure_correction__gradient="corrected",
+                    steps__shifting__u_min_m_s=0.05)
+    t = np.array(rec.t)
+    late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
+    assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
+    # hydrostatic at the bottom layer's own height (P = 0 sits on the surface particles' centres,
+    # dx/2 below H, so against rho g H itself this variant gives about 0.96)
+    p, dx = res.particles, res.case["particles"]["dx_m"]
+    y = p.position[: p.n_fluid, 1]
+    bottom = y < dx
+    ratio = p.pressure[: p.n_fluid][bottom].mean() / (1000.0 * G * (0.5 - y[bottom])).mean()
+    assert abs(ratio - 1.0) < 0.03, f"bottom-layer p / (rho g (H - y)) = {ratio:.4f}"
+    assert max(rec.outside) == 0
 
 
 # ---------------------------------------------------------------- Martin & Moyce

@@ -112,6 +112,10 @@ class Continuity(Operator):
 
     params = {
         "carry_density": Param(False, "use the previous rho* as rho^n (unstable)", bool),
+        "boundary_flux": Param(True, "include boundary particles in the fluid's velocity "
+                                     "divergence; false when the boundaries impose the normal "
+                                     "velocity through their pressure (tank wall_pressure = "
+                                     "'extrapolated')", bool),
         "density_relaxation": Param(0.0, "alpha: weight of the summation-density excess in rho*",
                                     ge=0.0, le=1.0),
     }
@@ -125,13 +129,17 @@ class Continuity(Operator):
 
     def __call__(self, p, nbrs, dt):
         pairs = nbrs.pairs(p.position)  # at r*
-        sph.continuity_rate(pairs, p.mass, p.velocity, 0, p.n, self.rate)
+        a, b = _fluid(p)
+        if self.p["boundary_flux"]:
+            sph.continuity_rate(pairs, p.mass, p.velocity, 0, p.n, 0, p.n, self.rate)
+        else:  # fluid rows see fluid only; boundary rows (not solved then) see everything
+            sph.continuity_rate(pairs, p.mass, p.velocity, a, b, a, b, self.rate)
+            sph.continuity_rate(pairs, p.mass, p.velocity, b, p.n, 0, p.n, self.rate)
         if self.p["carry_density"]:
             sph.axpy(p.density, dt, self.rate, 0, p.n)
         else:
             sph.affine(p.density, self.ctx.rho0_kg_m3, dt, self.rate, 0, p.n)
         if self.p["density_relaxation"] > 0.0:
-            a, b = _fluid(p)
             sph.density_summation(pairs, p.mass, a, b, self.rho_sum)
             _relax_towards_lattice(p.density, self.rho_sum, self.rho_ref,
                                    self.p["density_relaxation"], a, b)
@@ -211,23 +219,49 @@ class PressureExplicit(Operator):
             _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
-            self.ctx.boundaries.update_pressure(p)
+            self.ctx.boundaries.update_pressure(p, nbrs, dt)
         return p
 
 
-class PressureCorrection(Operator):
-    """Eqs. 18-19: v^{n+1} = v** - dt (1/rho grad P)_i with the symmetric gradient (Eq. 5)."""
+@njit(cache=True, parallel=True)
+def _scale_by_inverse(v, rho, i0, i1):
+    for i in prange(i0, i1):
+        for k in range(v.shape[1]):
+            v[i, k] /= rho[i]
 
+
+class PressureCorrection(Operator):
+    """Eqs. 18-19: v^{n+1} = v** - dt (1/rho grad P)_i.
+
+    ``gradient = "symmetric"`` (the paper) uses Eq. 5, which conserves momentum pair by pair;
+    ``"corrected"`` uses the Bonet & Lok corrected difference gradient
+    L_i sum_j (m_j/rho_j)(P_j - P_i) grad_i W_ij, exact for a linear pressure at every particle
+    (free surface and walls included) but not pairwise antisymmetric.
+    """
+
+    params = {
+        "gradient": Param("symmetric", "pressure-gradient form: 'symmetric' (the paper, "
+                          "Eq. 5) or 'corrected' (experimental, see docs/validation.md)", str,
+                          choices=("symmetric", "corrected")),
+    }
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("velocity",)
 
     def setup(self, p):
         self.acc = np.zeros((p.n, p.dim))
+        if self.p["gradient"] == "corrected":
+            self.corr = np.zeros((p.n, p.dim, p.dim))
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.gradient_symmetric(nbrs.pairs(p.position), p.mass, p.density, p.pressure, a, b,
-                               self.acc)
+        pairs = nbrs.pairs(p.position)
+        if self.p["gradient"] == "corrected":
+            sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, self.corr)
+            sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, a, b,
+                                   self.acc)
+            _scale_by_inverse(self.acc, p.density, a, b)
+        else:
+            sph.gradient_symmetric(pairs, p.mass, p.density, p.pressure, a, b, self.acc)
         sph.axpy(p.velocity, -dt, self.acc, a, b)
         return p
 

@@ -2,10 +2,17 @@
 
 Layout: the fluid lattice is cell-centred (first particle dx/2 from the wall surface), so wall
 particles continue it outward: layer 0 at dx/2 behind the wall surface is the *wall* layer (kind
-WALL: the pressure equation is solved on it), layers 1.. are *dummies* (kind DUMMY) that fill
-the kernel support. A dummy takes the pressure of its nearest wall particle plus the
-hydrostatic difference, P_d = P_w + rho0 g . (r_d - r_w), which keeps the fluid in hydrostatic
-balance next to the wall instead of letting it sink into a layer of too-low pressure.
+WALL), layers 1.. are *dummies* (kind DUMMY) that fill the kernel support.
+
+Wall pressure (``wall_pressure``):
+
+* ``"solved"`` (default, the paper after Koshizuka et al. 1998): the pressure equation is
+  solved on the wall layer; a dummy takes the pressure of its nearest wall particle
+  (``dummy_pressure = "copy"``, default) or adds the hydrostatic difference
+  rho0 g . (r_d - r_w) (``"hydrostatic"``, which double-counts gravity with the symmetric
+  gradient: docs/method.md).
+* ``"extrapolated"`` (experimental): every wall and dummy particle takes a kernel average of the
+  fluid pressure plus the projection's normal-velocity term (see :func:`_extrapolate_pressure`).
 """
 
 from __future__ import annotations
@@ -23,6 +30,35 @@ from sphframe import DUMMY, WALL, Boundary, CaseError, Param
 def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
     for k in prange(dummies.shape[0]):
         pressure[dummies[k]] = pressure[parents[k]] + rho0 * offset_dot_g[k]
+
+
+@njit(cache=True, parallel=True)
+def _extrapolate_pressure(pairs, pressure, rho, vel, n_fluid, inv_dt, k0, k1):
+    """Wall pressure from the fluid, after Adami et al. (2012), with the projection's
+    normal-velocity condition in place of their hydrostatic term:
+
+        P_w = sum_f (P_f + rho_f (v**_f - v_w)/dt . (r_w - r_f)) W_wf / sum_f W_wf
+
+    over the fluid neighbours f of each boundary particle w in [k0, k1); 0 where no fluid is
+    in reach. Negative values above the free surface are kept: clamping them at 0 breaks the
+    linear consistency the corrected gradient relies on, and was unstable. For fluid at rest v** = g dt, which gives Adami's P_f + rho_f g . (r_w - r_f);
+    for fluid moving into the wall it adds the pressure that stops the normal motion in one
+    step (v^{n+1} . n = v_w . n)."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for w in prange(k0, k1):
+        num = 0.0
+        den = 0.0
+        for n in range(count[w]):
+            f = index[w, n]
+            if f >= n_fluid:
+                continue
+            acc = 0.0
+            for k in range(dim):  # rij = r_w - r_f
+                acc += (vel[f, k] - vel[w, k]) * rij[w, n, k]
+            num += (pressure[f] + rho[f] * inv_dt * acc) * wk[w, n]
+            den += wk[w, n]
+        pressure[w] = num / den if den > 0.0 else 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -76,9 +112,18 @@ class Tank(Boundary):
         "layers": Param(3, "particle layers in the wall: 1 wall layer + (layers - 1) dummies; "
                            "they must fill the kernel support", int, ge=1),
         "closed_top": Param(False, "put a lid on the tank", bool),
-        "dummy_pressure": Param("copy", "how a dummy particle's pressure follows its "
-                                "nearest wall particle: 'hydrostatic' adds rho0 g . (r_d - r_w), "
-                                "'copy' takes it unchanged", str, choices=("hydrostatic", "copy")),
+        "wall_pressure": Param("solved", "'solved': the pressure equation is solved on the wall "
+                               "layer and dummies follow their nearest wall particle (the "
+                               "paper, Koshizuka et al. 1998); 'extrapolated': every wall and "
+                               "dummy particle takes the kernel average of the fluid pressure "
+                               "plus the projection's normal-velocity term (after Adami et al. "
+                               "2012; experimental: use with continuity boundary_flux = false, "
+                               "see docs/validation.md)", str,
+                               choices=("solved", "extrapolated")),
+        "dummy_pressure": Param("copy", "with wall_pressure = 'solved': how a dummy particle's "
+                                "pressure follows its nearest wall particle: 'hydrostatic' adds "
+                                "rho0 g . (r_d - r_w), 'copy' takes it unchanged", str,
+                                choices=("hydrostatic", "copy")),
         "safeguard": Param(True, "put back fluid particles found beyond a wall surface "
                                  "(counted in summary.json as wall_corrections)", bool),
     }
@@ -149,7 +194,15 @@ class Tank(Boundary):
             self.offset_dot_g[:] = 0.0
         self.n_fluid = particles.n_fluid
 
-    def update_pressure(self, particles):
+    def update_pressure(self, particles, nbrs, dt):
+        if self.p["wall_pressure"] == "extrapolated":
+            pairs = nbrs.pairs(particles.position)
+            for block in (self.walls, self.dummies):  # each an index range of this tank
+                if len(block):
+                    _extrapolate_pressure(pairs, particles.pressure, particles.density,
+                                          particles.velocity, self.n_fluid, 1.0 / dt,
+                                          int(block[0]), int(block[-1]) + 1)
+            return
         _dummy_pressure(particles.pressure, self.dummies, self.parents, self.offset_dot_g,
                         self.ctx.rho0_kg_m3)
 

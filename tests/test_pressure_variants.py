@@ -1,0 +1,97 @@
+"""The pressure-gradient and wall-pressure variants on an exact hydrostatic state.
+
+Reference: hydrostatics, p = rho0 g (H - y), in the bundled still tank (H = 0.5 m, dx = 0.02 m).
+With that pressure on every particle (fluid, walls, dummies, extended below the floor) and the
+particles on their initial lattice, the pressure acceleration should be exactly -g:
+
+* the Bonet-Lok corrected gradient is exact for a linear field at every fluid particle, free
+  surface and corners included;
+* the paper's symmetric gradient (Eq. 5) is not: its error is what drives the square lattice to
+  rearrange (docs/validation.md, still tank);
+* the extrapolated wall pressure reproduces the hydrostatic field on walls and dummies exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sphframe
+from sphframe import FLUID
+
+G = 9.81
+RHO0 = 1000.0
+H = 0.5
+
+
+def _prepared(tmp_path, **over):
+    sim = sphframe.prepare("still_tank", {"out": str(tmp_path), "output.writers": [], **over})
+    p = sim.particles
+    sim.nbrs.build(p.position)
+    p.pressure[:] = RHO0 * G * (H - p.position[:, 1])  # linear everywhere, walls included
+    p.density[:] = RHO0
+    return sim, p
+
+
+def _pressure_acceleration(sim, p, gradient):
+    from sphframe_isph.steps import PressureCorrection
+
+    step = PressureCorrection(params={"gradient": gradient}, ctx=sim.ctx)
+    step.setup(p)
+    dt = 1.0e-3
+    p.velocity[:] = 0.0
+    step(p, sim.nbrs, dt)
+    a, b = p.ranges[FLUID]
+    return p.velocity[a:b] / dt  # = -(1/rho) grad P
+
+
+def test_corrected_pressure_gradient_balances_gravity_exactly(tmp_path):
+    sim, p = _prepared(tmp_path)
+    acc = _pressure_acceleration(sim, p, "corrected")
+    # -(1/rho) grad P = -(0, -rho g)/rho = (0, +g) at every fluid particle
+    np.testing.assert_allclose(acc, np.broadcast_to([0.0, G], acc.shape), rtol=0, atol=1e-9 * G)
+
+
+def test_symmetric_pressure_gradient_is_not_exact_on_the_lattice(tmp_path):
+    # the paper's form conserves momentum but carries a zeroth-order error; near the surface and
+    # walls it is far from g (what the corrected form removes)
+    sim, p = _prepared(tmp_path)
+    acc = _pressure_acceleration(sim, p, "symmetric")
+    err = np.abs(acc - np.array([0.0, G])).max()
+    assert err > 1.0e-2 * G
+
+
+def test_extrapolated_wall_pressure_is_hydrostatic(tmp_path):
+    sim, p = _prepared(tmp_path, **{"boundaries.tank.wall_pressure": "extrapolated"})
+    tank = sim.boundaries.items[0]
+    dt = 1.0e-3
+    a, b = p.ranges[FLUID]
+    p.velocity[:] = 0.0
+    p.velocity[a:b] = sim.ctx.gravity_m_s2 * dt  # fluid at rest after the body force: v** = g dt
+    exact = p.pressure.copy()
+    p.pressure[b:] = -1.0  # to be overwritten
+    tank.update_pressure(p, sim.nbrs, dt)
+    pairs = sim.nbrs.pairs(p.position)
+    count, index = pairs[0], pairs[1]
+    reach = np.array([np.any(index[i, : count[i]] < b) for i in range(b, p.n)])
+    assert reach.sum() > 100
+    bnd = np.arange(b, p.n)
+    np.testing.assert_allclose(p.pressure[bnd[reach]], exact[bnd[reach]], rtol=0,
+                               atol=1e-9 * RHO0 * G * H)
+    assert np.all(p.pressure[bnd[~reach]] == 0.0)  # no fluid in reach: 0
+
+
+def test_extrapolated_wall_pressure_resists_fluid_moving_into_the_floor(tmp_path):
+    # fluid moving down at 1 m/s onto the floor: the wall pressure rises by about
+    # rho v dx / dt, the pressure that stops the normal motion within the step
+    sim, p = _prepared(tmp_path, **{"boundaries.tank.wall_pressure": "extrapolated"})
+    tank = sim.boundaries.items[0]
+    dt, dx = 1.0e-3, sim.ctx.dx_m
+    a, b = p.ranges[FLUID]
+    p.velocity[:] = 0.0
+    p.velocity[a:b, 1] = -1.0
+    p.pressure[a:b] = 0.0
+    tank.update_pressure(p, sim.nbrs, dt)
+    floor = (p.position[b:, 1] < 0) & (p.position[b:, 1] > -dx) & (np.abs(p.position[b:, 0] - 0.5) < 0.3)
+    mean = p.pressure[b:][floor].mean()
+    assert mean == pytest.approx(RHO0 * 1.0 / dt * 2.0 * dx, rel=0.5)
