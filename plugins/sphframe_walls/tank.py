@@ -33,17 +33,20 @@ def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
 
 
 @njit(cache=True, parallel=True)
-def _extrapolate_pressure(pairs, pressure, rho, vel, n_fluid, inv_dt, k0, k1):
-    """Wall pressure from the fluid, after Adami et al. (2012), with the projection's
-    normal-velocity condition in place of their hydrostatic term:
+def _extrapolate_pressure(pairs, pressure, rho, vel, normal, g, n_fluid, dt, k0, k1):
+    """Wall pressure from the fluid, after Adami et al. (2012), plus the projection's
+    normal-velocity condition:
 
-        P_w = sum_f (P_f + rho_f (v**_f - v_w)/dt . (r_w - r_f)) W_wf / sum_f W_wf
+        P_w = sum_f (P_f + rho_f g . (r_w - r_f)
+                     + rho_f ((v**_f - g dt - v_w) . n_w) ((r_w - r_f) . n_w) / dt) W_wf
+              / sum_f W_wf
 
-    over the fluid neighbours f of each boundary particle w in [k0, k1); 0 where no fluid is
-    in reach. Negative values above the free surface are kept: clamping them at 0 breaks the
-    linear consistency the corrected gradient relies on, and was unstable. For fluid at rest v** = g dt, which gives Adami's P_f + rho_f g . (r_w - r_f);
-    for fluid moving into the wall it adds the pressure that stops the normal motion in one
-    step (v^{n+1} . n = v_w . n)."""
+    over the fluid neighbours f of each boundary particle w in [k0, k1), with n_w the unit
+    normal of the wall at w (into the fluid); 0 where no fluid is in reach. For fluid at rest
+    (v** = g dt) this is Adami's hydrostatic extrapolation; fluid moving into the wall adds the
+    pressure that stops its normal motion within the step (v^{n+1} . n = v_w . n), while
+    motion along the wall adds nothing. Negative values above the free surface are kept:
+    clamping them breaks the linear consistency the corrected gradient relies on (unstable)."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     for w in prange(k0, k1):
@@ -53,10 +56,14 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, n_fluid, inv_dt, k0, k1):
             f = index[w, n]
             if f >= n_fluid:
                 continue
-            acc = 0.0
+            grav = 0.0
+            vn = 0.0
+            dn = 0.0
             for k in range(dim):  # rij = r_w - r_f
-                acc += (vel[f, k] - vel[w, k]) * rij[w, n, k]
-            num += (pressure[f] + rho[f] * inv_dt * acc) * wk[w, n]
+                grav += g[k] * rij[w, n, k]
+                vn += (vel[f, k] - g[k] * dt - vel[w, k]) * normal[w, k]
+                dn += rij[w, n, k] * normal[w, k]
+            num += (pressure[f] + rho[f] * (grav + vn * dn / dt)) * wk[w, n]
             den += wk[w, n]
         pressure[w] = num / den if den > 0.0 else 0.0
 
@@ -193,6 +200,12 @@ class Tank(Boundary):
         if self.p["dummy_pressure"] == "copy":
             self.offset_dot_g[:] = 0.0
         self.n_fluid = particles.n_fluid
+        # unit wall normal at each boundary particle: towards the nearest point of the interior
+        # (diagonal at corners); rows of other particles stay 0
+        self.normal = np.zeros_like(pos)
+        for block in (self.walls, self.dummies):
+            to_inside = np.clip(pos[block], self.lo, self.hi) - pos[block]
+            self.normal[block] = to_inside / np.linalg.norm(to_inside, axis=1, keepdims=True)
 
     def update_pressure(self, particles, nbrs, dt):
         if self.p["wall_pressure"] == "extrapolated":
@@ -200,7 +213,8 @@ class Tank(Boundary):
             for block in (self.walls, self.dummies):  # each an index range of this tank
                 if len(block):
                     _extrapolate_pressure(pairs, particles.pressure, particles.density,
-                                          particles.velocity, self.n_fluid, 1.0 / dt,
+                                          particles.velocity, self.normal,
+                                          self.ctx.gravity_m_s2, self.n_fluid, dt,
                                           int(block[0]), int(block[-1]) + 1)
             return
         _dummy_pressure(particles.pressure, self.dummies, self.parents, self.offset_dot_g,
