@@ -44,19 +44,33 @@ print("RESULT " + json.dumps(s))
 """
 
 
+def cpu_times():
+    """(steal, total) jiffies of all CPUs from /proc/stat (steal: time the hypervisor gave
+    this virtual machine's CPUs to others)."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except OSError:
+        return 0, 0
+    return (v[7] if len(v) > 7 else 0), sum(v[:8])
+
+
 def run_child(dx, steps, threads, tf=0.0, cache_dir=None, repeat=1):
     env = dict(os.environ)
     if cache_dir:
         env["NUMBA_CACHE_DIR"] = cache_dir
     best = None
     for _ in range(repeat):
+        st0, tot0 = cpu_times()
         with tempfile.TemporaryDirectory() as out:
             r = subprocess.run([sys.executable, "-c", CHILD, str(dx), str(steps), str(threads),
                                 str(tf), out], capture_output=True, text=True, env=env)
+        st1, tot1 = cpu_times()
         line = [l for l in r.stdout.splitlines() if l.startswith("RESULT ")]
         if r.returncode != 0 or not line:
             raise SystemExit(f"benchmark child failed:\n{r.stderr[-2000:]}")
         s = json.loads(line[0][7:])
+        s["steal_pct"] = 100.0 * (st1 - st0) / max(tot1 - tot0, 1)
         if best is None or s["particle_steps_per_s"] > best["particle_steps_per_s"]:
             best = s
     return best
@@ -81,15 +95,16 @@ def main(argv=None):
             rows.append({"dx_m": dx, "threads": th, "particles": s["particles"],
                          "fluid_particles": s["fluid_particles"], "steps": s["steps"],
                          "psps": s["particle_steps_per_s"], "first_step_s": s["first_step_s"],
-                         "peak_rss_mb": s["peak_rss_mb"]})
-            print(f"dx={dx} threads={th}: {rows[-1]['psps'] / 1e6:.2f} M particle-steps/s",
-                  file=sys.stderr)
+                         "peak_rss_mb": s["peak_rss_mb"], "steal_pct": s["steal_pct"]})
+            print(f"dx={dx} threads={th}: {rows[-1]['psps'] / 1e6:.2f} M particle-steps/s "
+                  f"(CPU steal {s['steal_pct']:.0f} %)", file=sys.stderr)
     solutions = []
     for dx in args.solution_dx:
         s = run_child(dx, 0, 2, tf=1.6)
         solutions.append({"dx_m": dx, "particles": s["particles"], "steps": s["steps"],
                           "wall_s": s["wall_s"], "stepping_s": s["stepping_s"],
-                          "psps": s["particle_steps_per_s"], "peak_rss_mb": s["peak_rss_mb"]})
+                          "psps": s["particle_steps_per_s"], "peak_rss_mb": s["peak_rss_mb"],
+                          "steal_pct": s["steal_pct"]})
     out = {"compile_s": cold["first_step_s"], "throughput": rows, "time_to_solution": solutions,
            "command": "python bench/bench_dam_break.py " + " ".join(argv or sys.argv[1:])}
     (HERE / "results").mkdir(exist_ok=True)
@@ -111,16 +126,18 @@ def main(argv=None):
     fig.savefig(HERE.parent / "docs" / "img" / "dam_break_psps.png", dpi=120)
 
     print(f"numba compile (empty cache, first step): {cold['first_step_s']:.1f} s\n")
-    print("| dx (m) | particles (fluid) | threads | M particle-steps/s | first step (s, cached) | peak RSS (MB) |")
-    print("|---|---|---|---|---|---|")
+    print("| dx (m) | particles (fluid) | threads | M particle-steps/s | first step (s, cached) | peak RSS (MB) | CPU steal (%) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['dx_m']} | {r['particles']} ({r['fluid_particles']}) | {r['threads']} | "
-              f"{r['psps'] / 1e6:.2f} | {r['first_step_s']:.2f} | {r['peak_rss_mb']:.0f} |")
-    print("\n| dx (m) | particles | steps to 1.6 s | wall (s) | stepping (s) | M particle-steps/s | peak RSS (MB) |")
-    print("|---|---|---|---|---|---|---|")
+              f"{r['psps'] / 1e6:.2f} | {r['first_step_s']:.2f} | {r['peak_rss_mb']:.0f} | "
+              f"{r['steal_pct']:.0f} |")
+    print("\n| dx (m) | particles | steps to 1.6 s | wall (s) | stepping (s) | M particle-steps/s | peak RSS (MB) | CPU steal (%) |")
+    print("|---|---|---|---|---|---|---|---|")
     for s in solutions:
         print(f"| {s['dx_m']} | {s['particles']} | {s['steps']} | {s['wall_s']:.1f} | "
-              f"{s['stepping_s']:.1f} | {s['psps'] / 1e6:.2f} | {s['peak_rss_mb']:.0f} |")
+              f"{s['stepping_s']:.1f} | {s['psps'] / 1e6:.2f} | {s['peak_rss_mb']:.0f} | "
+              f"{s['steal_pct']:.0f} |")
 
 
 if __name__ == "__main__":
