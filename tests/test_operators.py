@@ -477,19 +477,27 @@ def test_corrected_gradient_of_linear_field_is_exact_everywhere(where, request):
     assert np.abs(raw - c).max() > 1e-3 * np.abs(c).max()
 
 
-def test_gradient_correction_3d_linear_field_exact():
+def disordered_3d(seed, vary=False):
+    """A 7 x 7 x 7 lattice (dx = 0.1) perturbed by up to 0.2 dx, its masses, densities and
+    pair table; with ``vary`` the masses and densities are not uniform."""
     from helpers_lattice import build_table, square_lattice
     from sphframe.kernels import Kernel
 
     dx = 0.1
+    rng = np.random.default_rng(seed)
     pos = square_lattice(7, dx, dim=3)
-    rng = np.random.default_rng(3)
     pos = np.ascontiguousarray(pos + rng.uniform(-0.2, 0.2, pos.shape) * dx)
     n = len(pos)
     mass, rho = np.full(n, RHO0 * dx ** 3), np.full(n, RHO0)
+    if vary:
+        mass, rho = mass * rng.uniform(0.9, 1.1, n), rho * rng.uniform(0.95, 1.05, n)
     kernel = Kernel("cubic_spline", 3, 1.3 * dx)
-    nl = build_table(pos, 2.6 * dx, kernel=kernel)
-    pairs = nl.pairs(pos)
+    return pos, mass, rho, build_table(pos, 2.6 * dx, kernel=kernel).pairs(pos), rng
+
+
+def test_gradient_correction_3d_linear_field_exact():
+    pos, mass, rho, pairs, _ = disordered_3d(3)
+    n = len(pos)
     c = np.array([1.0, -2.0, 3.0])
     corr, out = np.empty((n, 3, 3)), np.empty((n, 3))
     op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
@@ -501,17 +509,8 @@ def test_3d_velocity_gradient_linear_field_and_stress_divergence_conserves_momen
     # the general-dimension loops (2-D has its own compiled loop): grad v of v = G x equals
     # G M_i at every particle, M_i the kernel moment (exact for linear fields, edges included);
     # the stress divergence of a random symmetric tau exchanges no total momentum
-    from helpers_lattice import build_table, square_lattice
-    from sphframe.kernels import Kernel
-
-    dx = 0.1
-    pos = square_lattice(7, dx, dim=3)
-    rng = np.random.default_rng(4)
-    pos = np.ascontiguousarray(pos + rng.uniform(-0.2, 0.2, pos.shape) * dx)
+    pos, mass, rho, pairs, rng = disordered_3d(4, vary=True)
     n = len(pos)
-    mass, rho = RHO0 * dx ** 3 * rng.uniform(0.9, 1.1, n), RHO0 * rng.uniform(0.95, 1.05, n)
-    kernel = Kernel("cubic_spline", 3, 1.3 * dx)
-    pairs = build_table(pos, 2.6 * dx, kernel=kernel).pairs(pos)
     g3 = np.array([[0.3, -1.2, 0.5], [0.7, 2.0, -0.4], [-1.1, 0.2, 0.9]])
     grad, corr = np.empty((n, 3, 3)), np.empty((n, 3, 3))
     op.velocity_gradient(pairs, mass, rho, np.ascontiguousarray(pos @ g3.T), 0, n, grad)
