@@ -12,7 +12,8 @@ Wall pressure (``wall_pressure``):
   rho0 g . (r_d - r_w) (``"hydrostatic"``, which double-counts gravity with the symmetric
   gradient: docs/method.md).
 * ``"extrapolated"`` (experimental): every wall and dummy particle takes a kernel average of the
-  fluid pressure plus the projection's normal-velocity term (see :func:`_extrapolate_pressure`).
+  fluid pressure extrapolated with the projection's normal-velocity condition and the fluid's
+  own tangential pressure gradient (see :func:`_extrapolate_pressure`).
 """
 
 from __future__ import annotations
@@ -33,20 +34,50 @@ def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
 
 
 @njit(cache=True, parallel=True)
-def _extrapolate_pressure(pairs, pressure, rho, vel, normal, g, n_fluid, dt, k0, k1):
-    """Wall pressure from the fluid, after Adami et al. (2012), plus the projection's
-    normal-velocity condition:
+def _fluid_pressure_gradient(pairs, pressure, mass, rho, n_fluid, out):
+    """Corrected gradient of P at every fluid particle from its fluid neighbours only [Pa/m]
+    (the fluid's own field, free of any wall value); identity correction where singular."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(n_fluid):
+        m00 = m01 = m11 = 0.0
+        g0 = g1 = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            if j >= n_fluid:
+                continue
+            f = mass[j] / rho[j] * fk[i, n]
+            r0 = rij[i, n, 0]
+            r1 = rij[i, n, 1] if dim > 1 else 0.0
+            m00 -= f * r0 * r0
+            m01 -= f * r0 * r1
+            m11 -= f * r1 * r1
+            dp = pressure[j] - pressure[i]
+            g0 += f * dp * r0
+            g1 += f * dp * r1
+        det = m00 * m11 - m01 * m01
+        scale = abs(m00) + abs(m11) + 2.0 * abs(m01)
+        if abs(det) > 1e-3 * scale * scale:
+            out[i, 0] = (m11 * g0 - m01 * g1) / det
+            if dim > 1:
+                out[i, 1] = (m00 * g1 - m01 * g0) / det
+        else:
+            out[i, 0] = 0.0
+            if dim > 1:
+                out[i, 1] = 0.0
 
-        P_w = sum_f (P_f + rho_f g . (r_w - r_f)
-                     + rho_f ((v**_f - g dt - v_w) . n_w) ((r_w - r_f) . n_w) / dt) W_wf
-              / sum_f W_wf
 
-    over the fluid neighbours f of each boundary particle w in [k0, k1), with n_w the unit
-    normal of the wall at w (into the fluid); 0 where no fluid is in reach. For fluid at rest
-    (v** = g dt) this is Adami's hydrostatic extrapolation; fluid moving into the wall adds the
-    pressure that stops its normal motion within the step (v^{n+1} . n = v_w . n), while
-    motion along the wall adds nothing. Negative values above the free surface are kept:
-    clamping them breaks the linear consistency the corrected gradient relies on (unstable)."""
+@njit(cache=True, parallel=True)
+def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, k0, k1):
+    """Wall pressure extrapolated from the fluid with the projection's boundary condition:
+
+        P_w = sum_f (P_f + (grad P_f)_t . d + rho_f ((v**_f - v_w) . n_w) (d . n_w) / dt) W_wf
+              / sum_f W_wf,    d = r_w - r_f,
+
+    over the fluid neighbours f of each boundary particle w in [k0, k1). The normal part is the
+    Neumann condition dP/dn = rho (v** - v_w) . n / dt (for fluid at rest v** = g dt: the
+    hydrostatic term of Adami et al. 2012); the tangential part is the fluid's own pressure
+    gradient, so a lone particle sliding along a wall gets no pressure support."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     for w in prange(k0, k1):
@@ -56,14 +87,16 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, g, n_fluid, dt, k0,
             f = index[w, n]
             if f >= n_fluid:
                 continue
-            grav = 0.0
             vn = 0.0
             dn = 0.0
+            gn = 0.0
+            gd = 0.0
             for k in range(dim):  # rij = r_w - r_f
-                grav += g[k] * rij[w, n, k]
-                vn += (vel[f, k] - g[k] * dt - vel[w, k]) * normal[w, k]
+                vn += (vel[f, k] - vel[w, k]) * normal[w, k]
                 dn += rij[w, n, k] * normal[w, k]
-            num += (pressure[f] + rho[f] * (grav + vn * dn / dt)) * wk[w, n]
+                gn += grad[f, k] * normal[w, k]
+                gd += grad[f, k] * rij[w, n, k]
+            num += (pressure[f] + gd - gn * dn + rho[f] * vn * dn / dt) * wk[w, n]
             den += wk[w, n]
         pressure[w] = num / den if den > 0.0 else 0.0
 
@@ -122,8 +155,8 @@ class Tank(Boundary):
         "wall_pressure": Param("solved", "'solved': the pressure equation is solved on the wall "
                                "layer and dummies follow their nearest wall particle (the "
                                "paper, Koshizuka et al. 1998); 'extrapolated': every wall and "
-                               "dummy particle takes the kernel average of the fluid pressure "
-                               "plus the projection's normal-velocity term (after Adami et al. "
+                               "dummy particle takes the fluid pressure extrapolated with the "
+                               "projection's normal-velocity condition (after Adami et al. "
                                "2012; experimental: use with continuity boundary_flux = false, "
                                "see docs/validation.md)", str,
                                choices=("solved", "extrapolated")),
@@ -203,6 +236,7 @@ class Tank(Boundary):
         # unit wall normal at each boundary particle: towards the nearest point of the interior
         # (diagonal at corners); rows of other particles stay 0
         self.normal = np.zeros_like(pos)
+        self._grad = np.zeros_like(pos)
         for block in (self.walls, self.dummies):
             to_inside = np.clip(pos[block], self.lo, self.hi) - pos[block]
             self.normal[block] = to_inside / np.linalg.norm(to_inside, axis=1, keepdims=True)
@@ -210,12 +244,13 @@ class Tank(Boundary):
     def update_pressure(self, particles, nbrs, dt):
         if self.p["wall_pressure"] == "extrapolated":
             pairs = nbrs.pairs(particles.position)
+            _fluid_pressure_gradient(pairs, particles.pressure, particles.mass, particles.density,
+                                     self.n_fluid, self._grad)
             for block in (self.walls, self.dummies):  # each an index range of this tank
                 if len(block):
                     _extrapolate_pressure(pairs, particles.pressure, particles.density,
-                                          particles.velocity, self.normal,
-                                          self.ctx.gravity_m_s2, self.n_fluid, dt,
-                                          int(block[0]), int(block[-1]) + 1)
+                                          particles.velocity, self.normal, self._grad,
+                                          self.n_fluid, dt, int(block[0]), int(block[-1]) + 1)
             return
         _dummy_pressure(particles.pressure, self.dummies, self.parents, self.offset_dot_g,
                         self.ctx.rho0_kg_m3)
