@@ -125,3 +125,23 @@ def test_guide_shows_the_example_file_verbatim():
     guide = (ROOT / "docs" / "plugins.md").read_text()
     code = EXAMPLE.read_text().rstrip("\n")
     assert f"```python\n{code}\n```" in guide
+
+
+def test_plugin_guide_lists_every_operator_with_its_signature():
+    # section 7 of docs/plugins.md is the reference plugin authors copy from: each public
+    # compiled operator appears there with exactly the arguments it takes
+    import inspect
+    import re
+
+    from sphframe import operators as op
+
+    doc = (ROOT / "docs" / "plugins.md").read_text()
+    listed = {m.group(1): [a.strip() for a in m.group(2).split(",")]
+              for m in re.finditer(r"\| `(\w+)\(([^)]*)\)` \|", doc)}
+    public = {name for name, f in vars(op).items()
+              if not name.startswith("_") and callable(f) and getattr(f, "__module__", "") == op.__name__}
+    assert public - set(listed) == set(), "operators missing from docs/plugins.md"
+    for name in public:
+        f = getattr(op, name)
+        params = list(inspect.signature(getattr(f, "py_func", f)).parameters)
+        assert listed[name] == params, f"docs/plugins.md shows {name}({', '.join(listed[name])})"
