@@ -95,3 +95,18 @@ def test_extrapolated_wall_pressure_resists_fluid_moving_into_the_floor(tmp_path
     floor = (p.position[b:, 1] < 0) & (p.position[b:, 1] > -dx) & (np.abs(p.position[b:, 0] - 0.5) < 0.3)
     mean = p.pressure[b:][floor].mean()
     assert mean == pytest.approx(RHO0 * 1.0 / dt * 2.0 * dx, rel=0.5)
+
+
+def test_extrapolated_wall_pressure_refused_in_3d_with_the_key_named():
+    import tomllib
+    from pathlib import Path
+
+    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank.toml").read_text())
+    case["particles"].update(dim=3, dx_m=0.05)
+    case["physics"] = {"gravity_m_s2": [0.0, 0.0, -G]}
+    case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, 0.3]}]
+    case["boundaries"]["tank"] = {"size_m": [0.4, 0.4, 0.5], "origin_m": [0.0, 0.0, 0.0],
+                                  "wall_pressure": "extrapolated"}
+    with pytest.raises(sphframe.CaseError) as err:
+        sphframe.prepare(case, {"output.writers": []})
+    assert "boundaries.tank.wall_pressure" in str(err.value) and "2-D only" in str(err.value)

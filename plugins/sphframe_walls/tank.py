@@ -36,7 +36,8 @@ def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
 @njit(cache=True, parallel=True)
 def _fluid_pressure_gradient(pairs, pressure, mass, rho, n_fluid, out):
     """Corrected gradient of P at every fluid particle from its fluid neighbours only [Pa/m]
-    (the fluid's own field, free of any wall value); identity correction where singular."""
+    (the fluid's own field, free of any wall value); 0 where the 2 x 2 moment is singular
+    (an isolated particle). 2-D only: the tank refuses 'extrapolated' in 3-D."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     for i in prange(n_fluid):
@@ -182,6 +183,9 @@ class Tank(Boundary):
             raise CaseError(src, f"{key}.layers", f"value {params['layers']} does not fill the "
                             f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
                             f" needs >= {need}")
+        if params["wall_pressure"] == "extrapolated" and ctx.dim != 2:
+            raise CaseError(src, f"{key}.wall_pressure", f"value 'extrapolated' is 2-D only "
+                            f"(this case is {ctx.dim}-D); allowed here: 'solved'")
         self._points = None
         self.corrections = 0
         self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
