@@ -302,6 +302,37 @@ class MoveFinal(Operator):
 
 
 @njit(cache=True, parallel=True)
+def _tangential_near_surface(pairs, surface, i0, i1, grad_c):
+    """For particles with free-surface neighbours, drop the part of grad C along the direction
+    towards those neighbours (the local surface normal), so shifting moves them along the
+    surface, not into it (after Lind et al. 2012)."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(i0, i1):
+        if surface[i] > 0.5:
+            continue
+        n0 = n1 = n2 = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            if j >= i0 and j < i1 and surface[j] > 0.5:  # rij = r_i - r_j points away from j
+                n0 -= wk[i, n] * rij[i, n, 0]
+                n1 -= wk[i, n] * rij[i, n, 1] if dim > 1 else 0.0
+                n2 -= wk[i, n] * rij[i, n, 2] if dim > 2 else 0.0
+        norm2 = n0 * n0 + n1 * n1 + n2 * n2
+        if norm2 == 0.0:
+            continue
+        g0 = grad_c[i, 0]
+        g1 = grad_c[i, 1] if dim > 1 else 0.0
+        g2 = grad_c[i, 2] if dim > 2 else 0.0
+        c = (g0 * n0 + g1 * n1 + g2 * n2) / norm2
+        grad_c[i, 0] = g0 - c * n0
+        if dim > 1:
+            grad_c[i, 1] = g1 - c * n1
+        if dim > 2:
+            grad_c[i, 2] = g2 - c * n2
+
+
+@njit(cache=True, parallel=True)
 def _shift(pos, vel, grad_c, surface, coeff, u_min, dt, cap, i0, i1):
     dim = pos.shape[1]
     for i in prange(i0, i1):
@@ -330,6 +361,9 @@ class Shifting(Operator):
         "u_min_m_s": Param(0.0, "velocity floor in D, so a fluid at rest is still regularised",
                            ge=0.0),
         "max_shift_over_dx": Param(0.1, "largest shift per step, over dx", gt=0.0),
+        "near_surface": Param("full", "particles next to the free surface: 'full' shifting, "
+                              "or 'tangential' (the part towards the surface removed)", str,
+                              choices=("full", "tangential")),
     }
     reads = ("position", "mass", "density", "velocity", "free_surface")
     writes = ("position",)
@@ -339,7 +373,10 @@ class Shifting(Operator):
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.kernel_sum_gradient(nbrs.pairs(p.position), p.mass, p.density, a, b, self.grad)
+        pairs = nbrs.pairs(p.position)
+        sph.kernel_sum_gradient(pairs, p.mass, p.density, a, b, self.grad)
+        if self.p["near_surface"] == "tangential":
+            _tangential_near_surface(pairs, p["free_surface"], a, b, self.grad)
         _shift(p.position, p.velocity, self.grad, p["free_surface"], self.p["A"] * self.ctx.h_m,
                self.p["u_min_m_s"], dt, self.p["max_shift_over_dx"] * self.ctx.dx_m, a, b)
         return p
