@@ -29,8 +29,9 @@ from .particles import CORE_FIELDS, concatenate
 
 log = logging.getLogger("sphframe")
 
-#: Rough memory per particle (fields, scratch, neighbour table) used to refuse oversize cases.
-BYTES_PER_PARTICLE = 1600
+#: Rough memory per particle used to refuse oversize cases: fields and scratch (~0.6 kB), the
+#: Verlet table (48 x 4 B) and the pair table (48 x (4 + 8 dim + 16) B); measured 2.4 kB in 2-D.
+BYTES_PER_PARTICLE = 4000
 
 
 @njit(cache=True, parallel=True)
