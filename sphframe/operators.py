@@ -379,9 +379,10 @@ def kernel_sum_gradient(pairs, mass, rho, i0, i1, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def gradient_correction_matrix(pairs, mass, rho, i0, i1, out):
+def gradient_correction_matrix(pairs, mass, rho, i0, i1, j0, j1, out):
     """Kernel-gradient correction (Bonet & Lok 1999): ``out[i] = (M_i^T)^-1`` with the moment
-    ``M_i = sum_j (m_j/rho_j) (r_j - r_i) (x) grad_i W_ij`` [-], shape (n, dim, dim), dim 2 or 3.
+    ``M_i = sum_j (m_j/rho_j) (r_j - r_i) (x) grad_i W_ij`` over neighbours j in ``[j0, j1)``
+    (all: ``0, n``) [-], shape (n, dim, dim), dim 2 or 3.
 
     With it :func:`gradient_corrected` is exact for linear fields at every particle, also where
     the kernel support is truncated (walls, free surface). A particle whose moment is singular
@@ -394,6 +395,8 @@ def gradient_correction_matrix(pairs, mass, rho, i0, i1, out):
         m00 = m01 = m02 = m11 = m12 = m22 = 0.0
         for n in range(count[i]):
             j = index[i, n]
+            if j < j0 or j >= j1:
+                continue
             f = -mass[j] / rho[j] * fk[i, n]
             r0, r1, r2 = _sep(rij, i, n, dim)
             m00 += f * r0 * r0
@@ -442,16 +445,19 @@ def _invert_in_place(m, dim):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, out):
+def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, j0, j1, out):
     """Corrected gradient of a scalar, ``(grad A)_i = L_i . sum_j (m_j/rho_j)(A_j - A_i)
-    grad_i W_ij`` with ``L = corr`` from :func:`gradient_correction_matrix`; exact for linear
-    A [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
+    grad_i W_ij`` over neighbours j in ``[j0, j1)`` with ``L = corr`` from
+    :func:`gradient_correction_matrix` over the same neighbours; exact for linear A
+    [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
     count, index, rij, fk, wk, w0 = pairs
     dim = out.shape[1]
     for i in prange(i0, i1):
         s0 = s1 = s2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
+            if j < j0 or j >= j1:
+                continue
             f = mass[j] / rho[j] * fk[i, n] * (a[j] - a[i])
             r0, r1, r2 = _sep(rij, i, n, dim)
             s0 += f * r0

@@ -469,8 +469,8 @@ def test_corrected_gradient_of_linear_field_is_exact_everywhere(where, request):
     a = s.pos @ c + b0
     corr = np.empty((s.n, 2, 2))
     out = np.empty((s.n, 2))
-    op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, corr)
-    op.gradient_corrected(s.pairs, s.mass, s.rho, a, corr, 0, s.n, out)
+    op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, 0, s.n, corr)
+    op.gradient_corrected(s.pairs, s.mass, s.rho, a, corr, 0, s.n, 0, s.n, out)
     np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-9 * np.abs(c).max())
     # and the raw (uncorrected) form is off by the lattice moment, more so at the edges
     raw = np.einsum("nab,nb->na", np.linalg.inv(corr), out)
@@ -500,8 +500,8 @@ def test_gradient_correction_3d_linear_field_exact():
     n = len(pos)
     c = np.array([1.0, -2.0, 3.0])
     corr, out = np.empty((n, 3, 3)), np.empty((n, 3))
-    op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
-    op.gradient_corrected(pairs, mass, rho, pos @ c, corr, 0, n, out)
+    op.gradient_correction_matrix(pairs, mass, rho, 0, n, 0, n, corr)
+    op.gradient_corrected(pairs, mass, rho, pos @ c, corr, 0, n, 0, n, out)
     np.testing.assert_allclose(out, np.broadcast_to(c, out.shape), rtol=0, atol=1e-10)
 
 
@@ -514,7 +514,7 @@ def test_3d_velocity_gradient_linear_field_and_stress_divergence_conserves_momen
     g3 = np.array([[0.3, -1.2, 0.5], [0.7, 2.0, -0.4], [-1.1, 0.2, 0.9]])
     grad, corr = np.empty((n, 3, 3)), np.empty((n, 3, 3))
     op.velocity_gradient(pairs, mass, rho, np.ascontiguousarray(pos @ g3.T), 0, n, grad)
-    op.gradient_correction_matrix(pairs, mass, rho, 0, n, corr)
+    op.gradient_correction_matrix(pairs, mass, rho, 0, n, 0, n, corr)
     m = np.linalg.inv(corr).transpose(0, 2, 1)
     np.testing.assert_allclose(grad, g3 @ m, rtol=0, atol=1e-10 * np.abs(g3).max())
     tau = rng.normal(0.0, 10.0, (n, 3, 3))

@@ -97,7 +97,8 @@ def test_extrapolated_wall_pressure_resists_fluid_moving_into_the_floor(tmp_path
     assert mean == pytest.approx(RHO0 * 1.0 / dt * 2.0 * dx, rel=0.5)
 
 
-def test_extrapolated_wall_pressure_refused_in_3d_with_the_key_named():
+def test_extrapolated_wall_pressure_is_hydrostatic_in_3d():
+    # the same mechanism in three dimensions (the core's corrected gradient is dim-generic)
     import tomllib
     from pathlib import Path
 
@@ -107,6 +108,21 @@ def test_extrapolated_wall_pressure_refused_in_3d_with_the_key_named():
     case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, 0.3]}]
     case["boundaries"]["tank"] = {"size_m": [0.4, 0.4, 0.5], "origin_m": [0.0, 0.0, 0.0],
                                   "wall_pressure": "extrapolated"}
-    with pytest.raises(sphframe.CaseError) as err:
-        sphframe.prepare(case, {"output.writers": []})
-    assert "boundaries.tank.wall_pressure" in str(err.value) and "2-D only" in str(err.value)
+    sim = sphframe.prepare(case, {"output.writers": []})
+    p = sim.particles
+    sim.nbrs.build(p.position)
+    p.pressure[:] = RHO0 * G * (0.3 - p.position[:, 2])
+    p.density[:] = RHO0
+    exact = p.pressure.copy()
+    dt = 1.0e-3
+    a, b = p.ranges[FLUID]
+    p.velocity[:] = 0.0
+    p.velocity[a:b] = sim.ctx.gravity_m_s2 * dt
+    p.pressure[b:] = -1.0
+    sim.boundaries.items[0].update_pressure(p, sim.nbrs, dt)
+    count, index = sim.nbrs.pairs(p.position)[:2]
+    reach = np.array([np.any(index[i, : count[i]] < b) for i in range(b, p.n)])
+    assert reach.sum() > 100
+    bnd = np.arange(b, p.n)
+    np.testing.assert_allclose(p.pressure[bnd[reach]], exact[bnd[reach]], rtol=0,
+                               atol=1e-9 * RHO0 * G * 0.3)

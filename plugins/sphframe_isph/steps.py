@@ -256,8 +256,8 @@ class PressureCorrection(Operator):
         a, b = _fluid(p)
         pairs = nbrs.pairs(p.position)
         if self.p["gradient"] == "corrected":
-            sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, self.corr)
-            sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, a, b,
+            sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, 0, p.n, self.corr)
+            sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, a, b, 0, p.n,
                                    self.acc)
             _scale_by_inverse(self.acc, p.density, a, b)
         else:

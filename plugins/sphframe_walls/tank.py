@@ -25,47 +25,13 @@ from numba import njit, prange
 from scipy.spatial import cKDTree
 
 from sphframe import DUMMY, WALL, Boundary, CaseError, Param
+from sphframe import operators as sph
 
 
 @njit(cache=True, parallel=True)
 def _dummy_pressure(pressure, dummies, parents, offset_dot_g, rho0):
     for k in prange(dummies.shape[0]):
         pressure[dummies[k]] = pressure[parents[k]] + rho0 * offset_dot_g[k]
-
-
-@njit(cache=True, parallel=True)
-def _fluid_pressure_gradient(pairs, pressure, mass, rho, n_fluid, out):
-    """Corrected gradient of P at every fluid particle from its fluid neighbours only [Pa/m]
-    (the fluid's own field, free of any wall value); 0 where the 2 x 2 moment is singular
-    (an isolated particle). 2-D only: the tank refuses 'extrapolated' in 3-D."""
-    count, index, rij, fk, wk, w0 = pairs
-    dim = rij.shape[2]
-    for i in prange(n_fluid):
-        m00 = m01 = m11 = 0.0
-        g0 = g1 = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            if j >= n_fluid:
-                continue
-            f = mass[j] / rho[j] * fk[i, n]
-            r0 = rij[i, n, 0]
-            r1 = rij[i, n, 1] if dim > 1 else 0.0
-            m00 -= f * r0 * r0
-            m01 -= f * r0 * r1
-            m11 -= f * r1 * r1
-            dp = pressure[j] - pressure[i]
-            g0 += f * dp * r0
-            g1 += f * dp * r1
-        det = m00 * m11 - m01 * m01
-        scale = abs(m00) + abs(m11) + 2.0 * abs(m01)
-        if abs(det) > 1e-3 * scale * scale:
-            out[i, 0] = (m11 * g0 - m01 * g1) / det
-            if dim > 1:
-                out[i, 1] = (m00 * g1 - m01 * g0) / det
-        else:
-            out[i, 0] = 0.0
-            if dim > 1:
-                out[i, 1] = 0.0
 
 
 @njit(cache=True, parallel=True)
@@ -183,9 +149,6 @@ class Tank(Boundary):
             raise CaseError(src, f"{key}.layers", f"value {params['layers']} does not fill the "
                             f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
                             f" needs >= {need}")
-        if params["wall_pressure"] == "extrapolated" and ctx.dim != 2:
-            raise CaseError(src, f"{key}.wall_pressure", f"value 'extrapolated' is 2-D only "
-                            f"(this case is {ctx.dim}-D); allowed here: 'solved'")
         self._points = None
         self.corrections = 0
         self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
@@ -241,6 +204,7 @@ class Tank(Boundary):
         # (diagonal at corners); rows of other particles stay 0
         self.normal = np.zeros_like(pos)
         self._grad = np.zeros_like(pos)
+        self._corr = np.zeros((particles.n, particles.dim, particles.dim))
         for block in (self.walls, self.dummies):
             to_inside = np.clip(pos[block], self.lo, self.hi) - pos[block]
             self.normal[block] = to_inside / np.linalg.norm(to_inside, axis=1, keepdims=True)
@@ -248,8 +212,11 @@ class Tank(Boundary):
     def update_pressure(self, particles, nbrs, dt):
         if self.p["wall_pressure"] == "extrapolated":
             pairs = nbrs.pairs(particles.position)
-            _fluid_pressure_gradient(pairs, particles.pressure, particles.mass, particles.density,
-                                     self.n_fluid, self._grad)
+            # the fluid's own pressure gradient, from fluid neighbours only (no wall value)
+            nf, m, rho = self.n_fluid, particles.mass, particles.density
+            sph.gradient_correction_matrix(pairs, m, rho, 0, nf, 0, nf, self._corr)
+            sph.gradient_corrected(pairs, m, rho, particles.pressure, self._corr, 0, nf, 0, nf,
+                                   self._grad)
             for block in (self.walls, self.dummies):  # each an index range of this tank
                 if len(block):
                     _extrapolate_pressure(pairs, particles.pressure, particles.density,
