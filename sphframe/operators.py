@@ -273,6 +273,32 @@ def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
+def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
+    """Make :func:`laplacian_split` first-order consistent: ``off_i += sum_j K_ij grad_i . r_ij``
+    with ``grad`` an estimate of grad A [units of A / m] (e.g. :func:`gradient_corrected`).
+
+    ``diag_i A_i - off_i`` then discretises Eq. 7 applied to ``A_i - A_j - grad_i . r_ij``,
+    which vanishes for a linear A also where the kernel support is truncated (free surface):
+    there Eq. 7 alone reads a linear field as curved, because ``sum_j K_ij r_ij`` no longer
+    cancels (after Schwaiger 2008; Fatehi & Manzari 2011). With a full, symmetric support the
+    added term is zero.
+    """
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(i0, i1):
+        g0, g1, g2 = _vec(grad, i, dim)
+        s = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            d2 = r0 * r0 + r1 * r1 + r2 * r2
+            rs = rho[i] + rho[j]
+            kij = 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2))
+            s += kij * (g0 * r0 + g1 * r1 + g2 * r2)
+        off[i] += s
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
     count, index, rij, fk, wk, w0 = pairs
@@ -407,6 +433,33 @@ def gradient_correction_matrix(pairs, mass, rho, i0, i1, j0, j1, out):
             m22 += f * r2 * r2
         _store_tensor(out, i, dim, m00, m01, m02, m01, m11, m12, m02, m12, m22)
         _invert_in_place(out[i], dim)
+
+
+@njit(cache=True, parallel=True)
+def limit_correction(corr, max_gain, i0, i1):
+    """Replace correction matrices that amplify by more than ``max_gain`` (their Frobenius norm
+    above ``max_gain * sqrt(dim)``) with the identity; returns how many were replaced.
+
+    A particle with a few neighbours on one side (a splash, the tip of a thin jet) has a
+    near-singular moment matrix, and its corrected gradient would amplify every pressure
+    difference; with the identity it falls back to the uncorrected difference gradient. A flat
+    free surface (half the support) has a gain of about 2, so ``max_gain = 3`` leaves it
+    corrected.
+    """
+    dim = corr.shape[1]
+    limit = max_gain * max_gain * dim
+    replaced = 0
+    for i in prange(i0, i1):
+        s = 0.0
+        for a in range(dim):
+            for b in range(dim):
+                s += corr[i, a, b] * corr[i, a, b]
+        if s > limit:
+            for a in range(dim):
+                for b in range(dim):
+                    corr[i, a, b] = 1.0 if a == b else 0.0
+            replaced += 1
+    return replaced
 
 
 @njit(cache=True, inline="always")

@@ -48,7 +48,7 @@ class PoisonPlugin:
 def test_nan_stops_the_run_and_keeps_frames_and_the_last_good_state(tmp_path):
     out = tmp_path / "r"
     with pytest.raises(sphframe.RunAborted) as info:
-        sphframe.run("still_tank", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
+        sphframe.run("still_tank_paper", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
                      scheme__steps=STEPS, output__interval_s=0.002, output__progress=False)
     e = info.value
     assert e.step == 7 and e.time_s == pytest.approx(0.007)
@@ -69,7 +69,7 @@ def test_nan_stops_the_run_and_keeps_frames_and_the_last_good_state(tmp_path):
 def test_cli_reports_particles_escaping_with_exit_1(tmp_path):
     # gravity pointing up at 1000 g throws the water out of the open tank within a few steps
     env = dict(os.environ)
-    r = subprocess.run([sys.executable, "-m", "sphframe.cli", "run", "still_tank", "--dx", "0.05",
+    r = subprocess.run([sys.executable, "-m", "sphframe.cli", "run", "still_tank_paper", "--dx", "0.05",
                         "--dt", "1e-3", "--tf", "0.5", "--out", str(tmp_path / "r"),
                         "--set", "physics.gravity_m_s2=[0.0, 9810.0]"],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
@@ -84,7 +84,7 @@ def test_last_good_state_matches_particle_ids_when_particles_were_reordered(tmp_
     # must be in the same order as the ids written with it.
     out = tmp_path / "r"
     with pytest.raises(sphframe.RunAborted):
-        sphframe.run("still_tank", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
+        sphframe.run("still_tank_paper", plugins=[PoisonPlugin()], dx=0.05, dt=1e-3, out=str(out),
                      scheme__steps=STEPS, steps__poison={"at_step": 7},
                      particles__reorder_every=1, particles__skin_over_dx=1e-6,
                      output__interval_s=1e-3, output__progress=False)

@@ -2,7 +2,7 @@
 and no traceback.
 
 Every failure mode runs the real CLI (``python -m sphframe.cli run ...``) in a subprocess on a
-small case file written to a temporary folder (cases/still_tank.toml, modified) or with
+small case file written to a temporary folder (cases/still_tank_paper.toml, modified) or with
 ``--set`` / ``--dx`` overrides. All errors are raised while the case is loaded and set up,
 before the first step, so no simulation runs. The subprocesses are started together (a
 module fixture) and each test checks its own result.
@@ -24,7 +24,7 @@ import sphframe
 from sphframe.case import apply_overrides, parse_value, split_key
 
 ROOT = Path(__file__).resolve().parents[1]
-STILL = (ROOT / "cases" / "still_tank.toml").read_text()
+STILL = (ROOT / "cases" / "still_tank_paper.toml").read_text()
 DAM = (ROOT / "cases" / "dam_break.toml").read_text()
 STEPS = ('steps = ["body_force", "viscosity", "move_intermediate", "continuity",\n'
          '         "pressure_explicit", "pressure_correction", "xsph", "move_final"]')

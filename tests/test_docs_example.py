@@ -17,7 +17,7 @@ from sphframe.particles import concatenate
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "sponge_plugin.py"
-STILL = ROOT / "cases" / "still_tank.toml"
+STILL = ROOT / "cases" / "still_tank_paper.toml"
 STEPS = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
          "pressure_correction", "xsph", "move_final"]
 

@@ -524,3 +524,45 @@ def test_3d_velocity_gradient_linear_field_and_stress_divergence_conserves_momen
     total = (mass[:, None] * acc).sum(axis=0)
     assert np.abs(total).max() < 1e-12 * (mass[:, None] * np.abs(acc)).sum()
     assert np.abs(acc).max() > 0.0
+
+
+# ------------------------------------------------------------------ consistent Laplacian
+
+def test_consistent_laplacian_of_linear_field_is_zero_at_the_lattice_edge(lattice):
+    # Eq. 7 alone reads a linear field as curved where the support is truncated (the lattice
+    # edge stands in for a free surface); with the first-moment term it is zero at every
+    # particle, edge and corners included, and unchanged in the interior
+    s = lattice
+    c = np.array([3.0, -7.0])
+    a = s.pos @ c + 11.0
+    diag, off = np.empty(s.n), np.empty(s.n)
+    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
+    scale = np.abs(diag) * np.hypot(*c) * 2 * H
+    edge = ~s.inner
+    assert np.all(np.abs(diag * a - off)[edge].max() > 0.05 * scale[edge].max())
+    off_interior = off.copy()
+    corr, grad = np.empty((s.n, 2, 2)), np.empty((s.n, 2))
+    op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, 0, s.n, corr)
+    op.gradient_corrected(s.pairs, s.mass, s.rho, a, corr, 0, s.n, 0, s.n, grad)
+    op.laplacian_first_moment(s.pairs, s.mass, s.rho, grad, ETA2, 0, s.n, off)
+    assert np.all(np.abs(diag * a - off) < 1e-10 * scale)
+    np.testing.assert_allclose(off[s.inner], off_interior[s.inner], rtol=0, atol=1e-12 * scale.max())
+
+
+def test_limit_correction_replaces_only_amplifying_matrices(lattice):
+    # interior: L = identity-like (gain ~1); a straight edge: gain ~2, kept at max_gain 3; a
+    # particle with two neighbours on one side: near-singular, replaced by the identity
+    s = lattice
+    corr = np.empty((s.n, 2, 2))
+    op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, 0, s.n, corr)
+    before = corr.copy()
+    replaced = op.limit_correction(corr, 3.0, 0, s.n)
+    assert replaced == 0
+    np.testing.assert_array_equal(corr, before)
+    pos = np.array([[0.0, 0.0], [0.9 * DX, 0.05 * DX], [1.8 * DX, -0.05 * DX]])
+    few = Set(pos, np.full(3, RHO0 * DX * DX), np.full(3, RHO0))
+    c3 = np.empty((3, 2, 2))
+    op.gradient_correction_matrix(few.pairs, few.mass, few.rho, 0, 3, 0, 3, c3)
+    assert np.linalg.norm(c3[0]) > 3.0 * np.sqrt(2)
+    assert op.limit_correction(c3, 3.0, 0, 3) == 3
+    np.testing.assert_array_equal(c3, np.broadcast_to(np.eye(2), c3.shape))

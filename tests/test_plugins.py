@@ -17,7 +17,7 @@ import sphframe
 from sphframe import CaseError, Operator, Param, PluginError, Plugins, hookimpl
 
 ROOT = Path(__file__).resolve().parents[1]
-STILL = ROOT / "cases" / "still_tank.toml"
+STILL = ROOT / "cases" / "still_tank_paper.toml"
 STEPS = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
          "pressure_correction", "xsph", "move_final"]
 
@@ -279,7 +279,7 @@ def test_disable_walls_cli_exit_2(tmp_path):
                          text=True, timeout=120)
     assert res.returncode == 2
     assert "Traceback" not in res.stderr
-    assert "boundaries.tank" in res.stderr and "still_tank.toml" in res.stderr
+    assert "boundaries.tank" in res.stderr and "still_tank_paper.toml" in res.stderr
 
 
 def test_disable_misspelt_plugin_name(monkeypatch):
@@ -334,7 +334,7 @@ def test_scheduler_rejects_a_field_read_before_it_is_written():
         sphframe.prepare(str(STILL), {"scheme.steps": steps, "steps.xsph": None})
     assert info.value.key == "scheme.steps"
     assert "move_final" in str(info.value) and "velocity_xsph" in str(info.value)
-    assert "still_tank.toml" in str(info.value)
+    assert "still_tank_paper.toml" in str(info.value)
 
 
 def test_scheduler_names_the_step_that_must_come_earlier():

@@ -25,7 +25,7 @@ H = 0.5
 
 
 def _prepared(tmp_path, **over):
-    sim = sphframe.prepare("still_tank", {"out": str(tmp_path), "output.writers": [], **over})
+    sim = sphframe.prepare("still_tank_paper", {"out": str(tmp_path), "output.writers": [], **over})
     p = sim.particles
     sim.nbrs.build(p.position)
     p.pressure[:] = RHO0 * G * (H - p.position[:, 1])  # linear everywhere, walls included
@@ -36,7 +36,8 @@ def _prepared(tmp_path, **over):
 def _pressure_acceleration(sim, p, gradient):
     from sphframe_isph.steps import PressureCorrection
 
-    step = PressureCorrection(params={"gradient": gradient}, ctx=sim.ctx)
+    step = PressureCorrection(params={"gradient": gradient, "max_correction_gain": 3.0},
+                              ctx=sim.ctx)
     step.setup(p)
     dt = 1.0e-3
     p.velocity[:] = 0.0
@@ -102,7 +103,7 @@ def test_extrapolated_wall_pressure_is_hydrostatic_in_3d():
     import tomllib
     from pathlib import Path
 
-    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank.toml").read_text())
+    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank_paper.toml").read_text())
     case["particles"].update(dim=3, dx_m=0.05)
     case["physics"] = {"gravity_m_s2": [0.0, 0.0, -G]}
     case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, 0.3]}]

@@ -1,6 +1,7 @@
 """Validation against named references, at coarse resolution (full resolution: docs/validation.md).
 
-* still tank: hydrostatics, p = rho g (H - y) (analytic);
+* still tank: hydrostatics, p = rho g (H - y) (analytic), with the bundled configuration and
+  with the paper's scheme as published;
 * Martin & Moyce (1952), n^2 = 2, a = 2.25 in: surge front Z(T) (experiment);
 * the paper's dam break: arrival at the far wall at t sqrt(g/H) = 2.4-2.5 (experiments, see
   ../shared/reference/README.md), accepted in [2.2, 2.8].
@@ -59,9 +60,12 @@ def surface_elevation(res, xs):
 
 
 # ---------------------------------------------------------------- still tank
+# The bundled `still_tank` (corrected gradient, consistent Laplacian, extrapolated walls,
+# shifting) at dx = 0.01 m, to 3 s: P = 0 is imposed on the surface particles' centres, dx/2
+# below H, so the bottom layer (at y = dx/2) should carry rho g (H - dx) = 0.98 rho g H here.
 @pytest.fixture(scope="module")
 def still(tmp_path_factory):
-    return _run("still_tank", tmp_path_factory.mktemp("still"), tf=2.0)
+    return _run("still_tank", tmp_path_factory.mktemp("still"), tf=3.0, dx=0.01)
 
 
 def test_still_tank_bottom_pressure_is_hydrostatic(still):
@@ -82,19 +86,6 @@ def test_still_tank_surface_flat_and_no_particle_through_a_wall(still):
     assert res.summary["wall_corrections"] == 0, "the safeguard had to put particles back"
 
 
-def test_still_tank_spurious_velocity_regression_guard(still):
-    # Guards what the explicit scheme achieves today (about 5 % of sqrt(gH) at dx = 0.02);
-    # the issue's 1 % requirement is the strict xfail below.
-    res, rec = still
-    t = np.array(rec.t)
-    late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
-    assert late < 0.08, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
-
-
-@pytest.mark.xfail(strict=True, reason="known limitation: with the paper's symmetric pressure "
-                   "gradient the square lattice rearranges under the hydrostatic load and max |v| "
-                   "reaches ~5 % of sqrt(gH), with or without the pressure solve "
-                   "(docs/validation.md)")
 def test_still_tank_spurious_velocity_below_1_percent(still):
     res, rec = still
     t = np.array(rec.t)
@@ -102,29 +93,40 @@ def test_still_tank_spurious_velocity_below_1_percent(still):
     assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
 
 
-def test_still_tank_corrected_gradient_variant_stays_below_1_percent(tmp_path):
-    # The experimental variant of docs/validation.md: corrected pressure gradient, extrapolated
-    # wall pressure with the fluid-only divergence, shifting with a velocity floor. It holds the
-    # tank at rest to 2 s (about 0.2 % of sqrt(gH)); later (t > 3 s) a top-corner instability
-    # grows, and it fails the dam break, so it is not the default.
-    steps = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
-             "pressure_correction", "xsph", "move_final", "shifting"]
-    res, rec = _run("still_tank", tmp_path, tf=2.0, scheme__steps=steps,
-                    boundaries__tank__wall_pressure="extrapolated",
-                    steps__continuity__boundary_flux=False,
-                    steps__pressure_correction__gradient="corrected",
-                    steps__shifting__u_min_m_s=0.05)
+# The same tank with the paper's scheme as published (symmetric gradient, Shao & Lo Laplacian,
+# pressure solved on the walls), at the case's dx = 0.02 m.
+@pytest.fixture(scope="module")
+def still_paper(tmp_path_factory):
+    return _run("still_tank_paper", tmp_path_factory.mktemp("still_paper"), tf=2.0)
+
+
+def test_still_tank_paper_scheme_pressure_and_walls(still_paper):
+    res, rec = still_paper
+    p, dx = res.particles, res.case["particles"]["dx_m"]
+    bottom = p.position[: p.n_fluid, 1] < dx
+    ratio = p.pressure[: p.n_fluid][bottom].mean() / (1000.0 * G * 0.5)
+    assert abs(ratio - 1.0) < 0.03, f"bottom-layer p / (rho g H) = {ratio:.4f}"
+    assert max(rec.outside) == 0
+
+
+def test_still_tank_paper_scheme_velocity_regression_guard(still_paper):
+    # Guards what the paper's scheme achieves (about 5 % of sqrt(gH) at dx = 0.02 m); its 1 %
+    # is the strict xfail below.
+    res, rec = still_paper
+    t = np.array(rec.t)
+    late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
+    assert late < 0.08, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation of the paper's scheme: with the "
+                   "symmetric pressure gradient (Eq. 5) the square lattice rearranges under the "
+                   "hydrostatic load and max |v| reaches ~5 % of sqrt(gH), with or without the "
+                   "pressure solve (docs/validation.md); the bundled still_tank meets 1 %")
+def test_still_tank_paper_scheme_velocity_below_1_percent(still_paper):
+    res, rec = still_paper
     t = np.array(rec.t)
     late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
     assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
-    # hydrostatic at the bottom layer's own height (P = 0 sits on the surface particles' centres,
-    # dx/2 below H, so against rho g H itself this variant gives about 0.96)
-    p, dx = res.particles, res.case["particles"]["dx_m"]
-    y = p.position[: p.n_fluid, 1]
-    bottom = y < dx
-    ratio = p.pressure[: p.n_fluid][bottom].mean() / (1000.0 * G * (0.5 - y[bottom])).mean()
-    assert abs(ratio - 1.0) < 0.03, f"bottom-layer p / (rho g (H - y)) = {ratio:.4f}"
-    assert max(rec.outside) == 0
 
 
 # ---------------------------------------------------------------- Martin & Moyce
@@ -173,7 +175,8 @@ def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
     # the same code; after 0.05 s the bottom layer carries its hydrostatic load within 10 %.
     import tomllib
 
-    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank.toml").read_text())
+    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank_paper.toml")
+                         .read_text())
     case["particles"].update(dim=3, dx_m=0.05)
     case["physics"] = {"gravity_m_s2": [0.0, 0.0, -G]}
     case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, 0.3]}]
@@ -189,3 +192,30 @@ def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
     expected = (1000.0 * G * (0.3 - z[bottom])).mean()
     assert abs(p.pressure[:nf][bottom].mean() / expected - 1.0) < 0.10
     assert max(rec.outside) == 0
+
+
+def test_three_d_still_tank_bundled_configuration(tmp_path):
+    # The bundled still_tank's configuration (corrected gradient, consistent Laplacian,
+    # extrapolated walls, shifting) in 3-D: after 0.5 s the pressure is linear with depth and
+    # vanishes on the surface particles' centres, dx/2 below H (where P = 0 is imposed; at this
+    # coarse dx that is 8 % of H), within 3 % on every layer below the surface.
+    import tomllib
+
+    case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank.toml").read_text())
+    dx, H = 0.05, 0.3
+    case["particles"].update(dim=3, dx_m=dx)
+    case["physics"] = {"gravity_m_s2": [0.0, 0.0, -G]}
+    case["fluid"]["blocks"] = [{"lo_m": [0.0, 0.0, 0.0], "hi_m": [0.4, 0.4, H]}]
+    case["boundaries"]["tank"].update(size_m=[0.4, 0.4, 0.5], origin_m=[0.0, 0.0, 0.0])
+    case["time"]["end_s"] = 0.5
+    res, rec = _run(case, tmp_path)
+    p = res.particles
+    nf = p.n_fluid
+    z = p.position[:nf, 2]
+    for layer in range(int(round(H / dx)) - 1):
+        sel = np.abs(z - (layer + 0.5) * dx) < 0.4 * dx
+        expected = 1000.0 * G * (H - dx / 2 - (layer + 0.5) * dx)
+        ratio = p.pressure[:nf][sel].mean() / expected
+        assert abs(ratio - 1.0) < 0.03, f"layer {layer}: p / expected = {ratio:.4f}"
+    assert max(rec.outside) == 0
+    assert np.linalg.norm(p.velocity[:nf], axis=1).max() < 0.05 * np.sqrt(G * H)

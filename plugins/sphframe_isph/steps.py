@@ -189,6 +189,13 @@ class PressureExplicit(Operator):
                                         le=1.0),
         "eta_over_h": Param(0.1, "regularisation eta of Eq. 7, over h", gt=0.0),
         "clamp_negative": Param(False, "set negative pressures to zero", bool),
+        "laplacian": Param("shao_lo", "Laplacian of the pressure equation: 'shao_lo' (the paper, "
+                           "Eq. 7) or 'consistent' (Eq. 7 made exact for linear pressure also "
+                           "at the free surface, see docs/method.md)", str,
+                           choices=("shao_lo", "consistent")),
+        "max_correction_gain": Param(3.0, "with laplacian = 'consistent': particles whose "
+                                     "gradient-correction matrix amplifies more than this use "
+                                     "the uncorrected gradient", gt=1.0),
     }
     reads = ("position", "density", "mass", "pressure")
     writes = ("pressure", "free_surface")
@@ -205,6 +212,9 @@ class PressureExplicit(Operator):
         # solved: fluid plus wall particles (dummies are set by their boundary)
         wall_end = p.ranges.get(WALL, (0, p.n_fluid))[1]
         self.n_solved = max(p.n_fluid, wall_end)
+        if self.p["laplacian"] == "consistent":
+            self.corr = np.zeros((n, p.dim, p.dim))
+            self.grad = np.zeros((n, p.dim))
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
@@ -213,9 +223,18 @@ class PressureExplicit(Operator):
         sph.shepard_sum(pairs, p.mass, p.density, a, b, self.shepard)
         _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
         n = self.n_solved
+        consistent = self.p["laplacian"] == "consistent"
+        if consistent:  # positions do not change between sweeps: one matrix per step
+            sph.gradient_correction_matrix(pairs, p.mass, p.density, 0, n, 0, p.n, self.corr)
+            sph.limit_correction(self.corr, self.p["max_correction_gain"], 0, n)
         for _ in range(self.p["sweeps"]):
             sph.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
                                 self.diag, self.off)
+            if consistent:  # the gradient of the previous iterate, as Jacobi lags P_j too
+                sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, 0, n,
+                                       0, p.n, self.grad)
+                sph.laplacian_first_moment(pairs, p.mass, p.density, self.grad, self.eta2, 0,
+                                           n, self.off)
             _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
@@ -243,6 +262,10 @@ class PressureCorrection(Operator):
         "gradient": Param("symmetric", "pressure-gradient form: 'symmetric' (the paper, "
                           "Eq. 5) or 'corrected' (experimental, see docs/validation.md)", str,
                           choices=("symmetric", "corrected")),
+        "max_correction_gain": Param(3.0, "with gradient = 'corrected': particles whose "
+                                     "correction matrix amplifies more than this (splashes, "
+                                     "jet tips) use the uncorrected difference gradient",
+                                     gt=1.0),
     }
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("velocity",)
@@ -257,6 +280,7 @@ class PressureCorrection(Operator):
         pairs = nbrs.pairs(p.position)
         if self.p["gradient"] == "corrected":
             sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, 0, p.n, self.corr)
+            sph.limit_correction(self.corr, self.p["max_correction_gain"], a, b)
             sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, a, b, 0, p.n,
                                    self.acc)
             _scale_by_inverse(self.acc, p.density, a, b)

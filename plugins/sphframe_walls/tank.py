@@ -127,6 +127,11 @@ class Tank(Boundary):
                                "2012; experimental: use with continuity boundary_flux = false, "
                                "see docs/validation.md)", str,
                                choices=("solved", "extrapolated")),
+        "max_correction_gain": Param(10.0, "with wall_pressure = 'extrapolated': fluid "
+                                     "particles whose fluid-only gradient-correction matrix "
+                                     "amplifies more than this (the tip of a thin jet along a "
+                                     "wall) extrapolate with the uncorrected gradient; a 3-D "
+                                     "corner particle has a gain of about 7", gt=1.0),
         "dummy_pressure": Param("copy", "with wall_pressure = 'solved': how a dummy particle's "
                                 "pressure follows its nearest wall particle: 'hydrostatic' adds "
                                 "rho0 g . (r_d - r_w), 'copy' takes it unchanged", str,
@@ -215,6 +220,7 @@ class Tank(Boundary):
             # the fluid's own pressure gradient, from fluid neighbours only (no wall value)
             nf, m, rho = self.n_fluid, particles.mass, particles.density
             sph.gradient_correction_matrix(pairs, m, rho, 0, nf, 0, nf, self._corr)
+            sph.limit_correction(self._corr, self.p["max_correction_gain"], 0, nf)
             sph.gradient_corrected(pairs, m, rho, particles.pressure, self._corr, 0, nf, 0, nf,
                                    self._grad)
             for block in (self.walls, self.dummies):  # each an index range of this tank
