@@ -247,6 +247,14 @@ def continuity_rate(pairs, mass, v, i0, i1, j0, j1, out):
         out[i] = s
 
 
+@njit(cache=True, inline="always")
+def _shao_lo_coefficient(mj, rho_i, rho_j, f, r0, r1, r2, eta2):
+    """K_ij = 8 m_j (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + eta^2)) of Eq. 7."""
+    d2 = r0 * r0 + r1 * r1 + r2 * r2
+    rs = rho_i + rho_j
+    return 8.0 * mj * f * d2 / (rs * rs * (d2 + eta2))
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
     """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.
@@ -263,9 +271,7 @@ def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = _sep(rij, i, n, dim)
-            d2 = r0 * r0 + r1 * r1 + r2 * r2
-            rs = rho[i] + rho[j]
-            kij = 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2))
+            kij = _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             sd += kij
             so += kij * a[j]
         diag[i] = sd
@@ -291,9 +297,7 @@ def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = _sep(rij, i, n, dim)
-            d2 = r0 * r0 + r1 * r1 + r2 * r2
-            rs = rho[i] + rho[j]
-            kij = 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2))
+            kij = _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             s += kij * (g0 * r0 + g1 * r1 + g2 * r2)
         off[i] += s
 
@@ -308,9 +312,8 @@ def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = _sep(rij, i, n, dim)
-            d2 = r0 * r0 + r1 * r1 + r2 * r2
-            rs = rho[i] + rho[j]
-            s += 8.0 * mass[j] * fk[i, n] * d2 / (rs * rs * (d2 + eta2)) * (a[i] - a[j])
+            s += _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2,
+                                      eta2) * (a[i] - a[j])
         out[i] = s
 
 
