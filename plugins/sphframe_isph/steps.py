@@ -260,7 +260,8 @@ class PressureCorrection(Operator):
 
     params = {
         "gradient": Param("symmetric", "pressure-gradient form: 'symmetric' (the paper, "
-                          "Eq. 5) or 'corrected' (experimental, see docs/validation.md)", str,
+                          "Eq. 5) or 'corrected' (exact for linear pressure; the bundled still "
+                          "tank, not for violent flows: docs/method.md)", str,
                           choices=("symmetric", "corrected")),
         "max_correction_gain": Param(3.0, "with gradient = 'corrected': particles whose "
                                      "correction matrix amplifies more than this (splashes, "

@@ -11,9 +11,10 @@ Wall pressure (``wall_pressure``):
   (``dummy_pressure = "copy"``, default) or adds the hydrostatic difference
   rho0 g . (r_d - r_w) (``"hydrostatic"``, which double-counts gravity with the symmetric
   gradient: docs/method.md).
-* ``"extrapolated"`` (experimental): every wall and dummy particle takes a kernel average of the
-  fluid pressure extrapolated with the projection's normal-velocity condition and the fluid's
-  own tangential pressure gradient (see :func:`_extrapolate_pressure`).
+* ``"extrapolated"`` (the bundled still tank; not for violent flows yet): every wall and dummy
+  particle takes a kernel average of the fluid pressure extrapolated with the projection's
+  normal-velocity condition and the fluid's own tangential pressure gradient (see
+  :func:`_extrapolate_pressure`).
 """
 
 from __future__ import annotations
@@ -124,7 +125,7 @@ class Tank(Boundary):
                                "paper, Koshizuka et al. 1998); 'extrapolated': every wall and "
                                "dummy particle takes the fluid pressure extrapolated with the "
                                "projection's normal-velocity condition (after Adami et al. "
-                               "2012; experimental: use with continuity boundary_flux = false, "
+                               "2012; use with continuity boundary_flux = false, "
                                "see docs/validation.md)", str,
                                choices=("solved", "extrapolated")),
         "max_correction_gain": Param(10.0, "with wall_pressure = 'extrapolated': fluid "
