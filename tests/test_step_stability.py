@@ -1,0 +1,95 @@
+"""Linear stability of one time step about hydrostatic rest (the bundled still-tank configuration).
+
+A small tank (0.3 m x 0.2 m of water, dx = 0.02 m) is run to t = 1 s, when it is at rest to
+about 1e-4 m/s. The step map is then differentiated by finite differences: every component of
+the state that a step carries forward (fluid positions and velocities, the pressure and density
+of every particle) is perturbed in turn and one step is taken. A scheme that keeps water at rest
+for good has no eigenvalue of that Jacobian with modulus above 1.
+
+The bundled configuration has one: 1.00069 per step, a rotation of the particles round each
+bottom corner, driven by the extrapolated walls' normal-velocity term (the growth scales with
+it). Its e-folding time, 1 / (0.00069 / 5e-4 s) = 0.7 s, is what the full-size still tank shows
+from about 5 s on, and the tank blows up at about 15 s (docs/validation.md). The test records
+that as a strict xfail: it reports itself when the scheme is fixed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sphframe
+
+SMALL_TANK = {"fluid.blocks": [{"lo_m": [0.0, 0.0], "hi_m": [0.3, 0.2]}],
+              "boundaries.tank.size_m": [0.3, 0.4], "output.writers": [],
+              "output.progress": False, "time.end_s": 100.0}
+
+
+def step_jacobian(case: str, overrides: dict, t_rest_s: float = 1.0):
+    """Finite-difference Jacobian of one step at t = t_rest_s, in units scaled so that its
+    entries are comparable (position 2e-6 m, velocity 1e-4 m/s, pressure 1 Pa, density
+    1e-3 kg/m^3), and the simulation it was taken from."""
+    sim = sphframe.prepare(case, {**SMALL_TANK, **overrides})
+    p = sim.particles
+    nf, n = p.n_fluid, p.n
+    for _ in range(int(round(t_rest_s / sim.dt))):
+        sim.advance()
+    state = [("position", nf, 2e-6), ("velocity", nf, 1e-4), ("pressure", n, 1.0),
+             ("density", n, 1e-3)]
+
+    def get():
+        return np.concatenate([np.asarray(p[k][:m]).ravel() for k, m, _ in state])
+
+    def put(x):
+        o = 0
+        for k, m, _ in state:
+            a = p[k][:m]
+            a[...] = x[o:o + a.size].reshape(a.shape)
+            o += a.size
+
+    scale = np.concatenate([np.full(np.asarray(p[k][:m]).size, s) for k, m, s in state])
+    snapshot = {k: np.array(p[k]).copy() for k in p.fields}
+    t0, step0 = sim.t, sim.step
+
+    def restore():
+        for k, v in snapshot.items():
+            p[k][...] = v
+        sim.t, sim.step = t0, step0
+
+    x0 = get()
+    restore()
+    sim.advance()
+    f0 = get()
+    jac = np.empty((x0.size, x0.size))
+    for c in range(x0.size):
+        restore()
+        x = x0.copy()
+        x[c] += scale[c]
+        put(x)
+        sim.advance()
+        jac[:, c] = (get() - f0) / scale[c]
+    return jac * scale[None, :] / scale[:, None], sim
+
+
+@pytest.fixture(scope="module")
+def bundled_jacobian():
+    jac, sim = step_jacobian("still_tank", {})
+    return jac, sim
+
+
+def test_jacobian_reproduces_rest(bundled_jacobian):
+    # the linearisation is taken about rest: the state is at rest to 1e-4 m/s, else the
+    # eigenvalues below would describe a moving flow
+    _, sim = bundled_jacobian
+    p = sim.particles
+    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation of the bundled still-tank "
+                   "configuration: a corner rotation mode grows by 0.07 % per step, fed by the "
+                   "extrapolated walls' normal-velocity term; the full-size tank blows up at "
+                   "about 15 s (docs/validation.md)")
+def test_still_tank_step_has_no_growing_mode(bundled_jacobian):
+    jac, _ = bundled_jacobian
+    growth = np.abs(np.linalg.eigvals(jac)).max()
+    assert growth <= 1.0 + 1e-5, f"largest |eigenvalue| of the step map = {growth:.6f}"
