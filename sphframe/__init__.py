@@ -7,7 +7,7 @@ SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 from . import operators
 from .api import RunResult, prepare, run
 from .errors import CaseError, PluginError, RunAborted
-from .interfaces import Boundary, BoundarySet, Context, Operator, RheologyLaw, Writer
+from .interfaces import Boundary, BoundarySet, Context, Operator, PressureMap, RheologyLaw, Writer
 from .kernels import Kernel
 from .neighbours import NeighbourList
 from .params import Param
@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "run", "prepare", "RunResult", "CaseError", "PluginError", "RunAborted",
-    "Boundary", "BoundarySet", "Context", "Operator", "RheologyLaw", "Writer",
+    "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Writer",
     "Kernel", "NeighbourList", "Param", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
     "Plugins", "hookimpl", "operators",
 ]

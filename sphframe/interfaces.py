@@ -97,6 +97,19 @@ class RheologyLaw:
         raise NotImplementedError
 
 
+@dataclass
+class PressureMap:
+    """Boundary pressure as an affine map of the fluid pressure (see
+    :meth:`Boundary.pressure_map`): ``P_r = sum_k weights_k P_{cols_k}`` over the entries k with
+    ``rows_k = r``, plus ``offset`` [Pa] at ``offset_rows``. Indices are particle indices."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    weights: np.ndarray
+    offset_rows: np.ndarray
+    offset: np.ndarray
+
+
 class Boundary:
     """A boundary: makes its particles and applies its conditions.
 
@@ -138,6 +151,22 @@ class Boundary:
         ``particles.velocity`` is then the intermediate velocity v** of the projection.
         """
 
+    def pressure_map(self, particles, nbrs) -> PressureMap | None:
+        """This boundary's particle pressures as an affine function of the fluid pressure, for
+        pressure solvers that solve for the fluid pressure alone (``pressure_projection``):
+        ``P[rows] += weights * P[cols]`` summed per row, plus ``offset`` on ``offset_rows``.
+
+        Called once per step at the positions the solver uses; must agree with what
+        :meth:`update_pressure` sets. Return None (the default) if the pressure is not such a
+        map, and say so in :meth:`has_pressure_map`.
+        """
+        return None
+
+    def has_pressure_map(self) -> bool:
+        """Whether :meth:`pressure_map` gives a map in this configuration (checked by solvers
+        that need one before the first step, so a wrong case fails with a clear message)."""
+        return False
+
     def enforce(self, particles) -> int:
         """Last-resort no-penetration: put back fluid that crossed the boundary; return how many."""
         return 0
@@ -164,6 +193,10 @@ class BoundarySet:
     def update_pressure(self, particles, nbrs, dt):
         for b in self.items:
             b.update_pressure(particles, nbrs, dt)
+
+    def pressure_maps(self, particles, nbrs) -> list:
+        """``[(boundary, PressureMap or None), ...]`` in case-file order."""
+        return [(b, b.pressure_map(particles, nbrs)) for b in self.items]
 
     def enforce(self, particles) -> int:
         return sum(b.enforce(particles) for b in self.items)

@@ -522,3 +522,32 @@ def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, j0, j1, out):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = _tensor(corr, i, dim)
         _store(out, i, dim, c00 * s0 + c01 * s1 + c02 * s2, c10 * s0 + c11 * s1 + c12 * s2,
                c20 * s0 + c21 * s1 + c22 * s2)
+
+
+@njit(cache=True, parallel=True)
+def gradient_corrected_triplets(pairs, mass, rho, corr, i0, i1, start, rows, cols, vals):
+    """:func:`gradient_corrected` over all neighbours, divided by rho_i, as a sparse matrix:
+    ``(1/rho_i) (grad A)_i,k = sum over entries e with rows[e] = i dim + k of vals[e] A_cols[e]``
+    [1/(kg m^-3 m)]. Row block i occupies entries ``start[i - i0] .. start[i - i0 + 1]`` with
+    ``start`` the cumulative sum of 2 dim count[i] (the neighbour and the self term of each
+    pair), so the matrix of a scheme's pressure gradient can be assembled for implicit solvers.
+    """
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(i0, i1):
+        e = start[i - i0]
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = _tensor(corr, i, dim)
+        for n in range(count[i]):
+            j = index[i, n]
+            f = mass[j] / (rho[j] * rho[i]) * fk[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            g = (c00 * r0 + c01 * r1 + c02 * r2, c10 * r0 + c11 * r1 + c12 * r2,
+                 c20 * r0 + c21 * r1 + c22 * r2)
+            for k in range(dim):
+                rows[e] = i * dim + k
+                cols[e] = j
+                vals[e] = f * g[k]
+                rows[e + 1] = i * dim + k
+                cols[e + 1] = i
+                vals[e + 1] = -f * g[k]
+                e += 2

@@ -11,21 +11,44 @@ bottom corner, driven by the extrapolated walls' normal-velocity term (the growt
 it). Its e-folding time, 1 / (0.00069 / 5e-4 s) = 0.7 s, is what the full-size still tank shows
 from about 5 s on, and the tank blows up at about 15 s (docs/validation.md). The test records
 that as a strict xfail: it reports itself when the scheme is fixed.
+
+The ``pressure_projection`` step (the orthogonal, least-squares projection) in the same tank has
+no growing mode, and removes gravity at rest exactly in one step.
 """
 
 from __future__ import annotations
+
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import sphframe
 
+CASES = Path(__file__).resolve().parent.parent / "cases"
+
 SMALL_TANK = {"fluid.blocks": [{"lo_m": [0.0, 0.0], "hi_m": [0.3, 0.2]}],
               "boundaries.tank.size_m": [0.3, 0.4], "output.writers": [],
               "output.progress": False, "time.end_s": 100.0}
 
 
-def step_jacobian(case: str, overrides: dict, t_rest_s: float = 1.0):
+def projection_case() -> dict:
+    """The bundled still tank with ``pressure_projection`` in place of ``pressure_explicit``,
+    statically extrapolated walls and no shifting."""
+    with open(CASES / "still_tank.toml", "rb") as f:
+        case = tomllib.load(f)
+    case["boundaries"]["tank"]["wall_pressure"] = "static"
+    case["scheme"]["steps"] = ["body_force", "viscosity", "move_intermediate", "continuity",
+                               "pressure_projection", "pressure_correction", "xsph",
+                               "move_final"]
+    for step in ("pressure_explicit", "shifting"):
+        del case["steps"][step]
+    case["steps"]["continuity"] = {"boundary_flux": False}
+    return case
+
+
+def step_jacobian(case, overrides: dict, t_rest_s: float = 1.0):
     """Finite-difference Jacobian of one step at t = t_rest_s, in units scaled so that its
     entries are comparable (position 2e-6 m, velocity 1e-4 m/s, pressure 1 Pa, density
     1e-3 kg/m^3), and the simulation it was taken from."""
@@ -93,3 +116,51 @@ def test_still_tank_step_has_no_growing_mode(bundled_jacobian):
     jac, _ = bundled_jacobian
     growth = np.abs(np.linalg.eigvals(jac)).max()
     assert growth <= 1.0 + 1e-5, f"largest |eigenvalue| of the step map = {growth:.6f}"
+
+
+@pytest.fixture(scope="module")
+def projection_jacobian():
+    return step_jacobian(projection_case(), {}, t_rest_s=0.5)
+
+
+def test_projection_is_at_rest(projection_jacobian):
+    _, sim = projection_jacobian
+    p = sim.particles
+    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-4
+
+
+def test_projection_step_has_no_growing_mode(projection_jacobian):
+    jac, _ = projection_jacobian
+    growth = np.abs(np.linalg.eigvals(jac)).max()
+    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.6f}"
+
+
+def test_projection_removes_gravity_at_rest_in_one_step():
+    # at rest v** = g dt is the gradient of the hydrostatic pressure (zero on the surface
+    # particles), which the corrected gradient and the static walls reproduce exactly, so the
+    # orthogonal projection removes all of it
+    sim = sphframe.prepare(projection_case(), {**SMALL_TANK, "fluid.initial_pressure": "zero"})
+    sim.advance()
+    p = sim.particles
+    nf = p.n_fluid
+    left = np.abs(p.velocity[:nf]).max() / (9.81 * sim.dt)
+    assert left < 1e-6, f"max |v| after one step = {left:.2e} of g dt"
+    y = p.position[:nf, 1]
+    top = y[p["free_surface"][:nf] > 0.5].min()
+    bottom = y < y.min() + 1e-9
+    exact = 1000.0 * 9.81 * (top - y[bottom])
+    assert np.allclose(p.pressure[:nf][bottom], exact, rtol=1e-6)
+
+
+def test_projection_needs_static_walls():
+    case = projection_case()
+    case["boundaries"]["tank"]["wall_pressure"] = "solved"
+    with pytest.raises(sphframe.CaseError, match="boundaries.tank.*wall_pressure = 'static'"):
+        sphframe.prepare(case, SMALL_TANK)
+
+
+def test_projection_needs_the_corrected_gradient():
+    case = projection_case()
+    case["steps"]["pressure_correction"]["gradient"] = "symmetric"
+    with pytest.raises(sphframe.CaseError, match="pressure_correction.gradient"):
+        sphframe.prepare(case, SMALL_TANK)

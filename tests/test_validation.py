@@ -1,7 +1,7 @@
 """Validation against named references, at coarse resolution (full resolution: docs/validation.md).
 
-* still tank: hydrostatics, p = rho g (H - y) (analytic), with the bundled configuration and
-  with the paper's scheme as published;
+* still tank: hydrostatics, p = rho g (H - y) (analytic), with the bundled configuration, with
+  the orthogonal pressure projection and with the paper's scheme as published;
 * Martin & Moyce (1952), n^2 = 2, a = 2.25 in: surge front Z(T) (experiment);
 * the paper's dam break: arrival at the far wall at t sqrt(g/H) = 2.4-2.5 (experiments, see
   ../shared/reference/README.md), accepted in [2.2, 2.8].
@@ -91,6 +91,32 @@ def test_still_tank_spurious_velocity_below_1_percent(still):
     t = np.array(rec.t)
     late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
     assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
+
+
+# The same tank with the orthogonal pressure projection (`still_tank_projection`), at its
+# dx = 0.02 m to 1 s: the pressure is then exactly linear, rho g (y_s - y) with y_s the surface
+# particles' height, and the water stays at rest to round-off levels.
+@pytest.fixture(scope="module")
+def still_projection(tmp_path_factory):
+    return _run("still_tank_projection", tmp_path_factory.mktemp("still_proj"), tf=1.0)
+
+
+def test_still_tank_projection_pressure_is_exactly_hydrostatic(still_projection):
+    res, _ = still_projection
+    p, dx = res.particles, res.case["particles"]["dx_m"]
+    nf = p.n_fluid
+    y = p.position[:nf, 1]
+    y_s = y[p["free_surface"][:nf] > 0.5].min()
+    bottom = y < dx
+    exact = 1000.0 * G * (y_s - y[bottom])
+    err = np.abs(p.pressure[:nf][bottom] / exact - 1.0).max()
+    assert err < 1e-3, f"bottom layer off rho g (y_s - y) by {err:.2e}"
+
+
+def test_still_tank_projection_at_rest(still_projection):
+    res, rec = still_projection
+    assert max(rec.vmax) / np.sqrt(G * 0.5) < 1e-4, f"max |v| = {max(rec.vmax):.2e} m/s"
+    assert max(rec.outside) == 0 and res.summary["wall_corrections"] == 0
 
 
 # The same tank with the paper's scheme as published (symmetric gradient, Shao & Lo Laplacian,

@@ -242,6 +242,111 @@ class PressureExplicit(Operator):
         return p
 
 
+class PressureProjection(Operator):
+    """Orthogonal pressure projection (not in the paper; see docs/method.md): the pressure that
+    makes the corrected velocity as small as possible in the mass-weighted norm,
+
+        P = argmin sum_i m_i |v**_i - dt (1/rho grad P)_i|^2,
+
+    with the corrected pressure gradient of ``pressure_correction`` (``gradient = "corrected"``,
+    the same ``max_correction_gain``), P = 0 on free-surface particles and boundary pressures
+    from their boundaries' affine maps (tank: ``wall_pressure = "static"``). This is the
+    discrete Helmholtz projection: it removes exactly the part of v** that is a pressure
+    gradient (at rest all of g dt), cannot add kinetic energy, and its step map about rest has
+    no growing mode (tests/test_step_stability.py). The normal equations are solved by
+    conjugate gradients from the previous step's pressure. Costs far more than
+    ``pressure_explicit``: for the still tank, not yet for violent flows.
+    """
+
+    params = {
+        "free_surface_threshold": Param(0.95, "kernel sum / interior value below which a fluid "
+                                             "particle is on the free surface (P = 0)", gt=0.0,
+                                        le=1.0),
+        "max_correction_gain": Param(3.0, "as pressure_correction's (the two must agree)",
+                                     gt=1.0),
+        "rtol": Param(1e-10, "relative residual at which conjugate gradients stop", gt=0.0,
+                      le=0.1),
+        "max_iterations": Param(5000, "conjugate-gradient iterations at most", int, ge=1),
+    }
+    reads = ("position", "density", "mass", "pressure", "velocity")
+    writes = ("pressure", "free_surface")
+    declares = {"free_surface": 1}
+
+    def __init__(self, *, params, ctx):
+        super().__init__(params=params, ctx=ctx)
+        # the projection is orthogonal only for the gradient that pressure_correction applies
+        pc = ctx.case.get("steps", {}).get("pressure_correction")
+        if pc is None or pc.get("gradient") != "corrected":
+            raise CaseError(ctx.source, "steps.pressure_correction.gradient",
+                            f"value {None if pc is None else pc.get('gradient')!r}: the "
+                            "pressure_projection step needs pressure_correction with "
+                            "gradient = 'corrected'")
+        if pc.get("max_correction_gain") != params["max_correction_gain"]:
+            raise CaseError(ctx.source, "steps.pressure_projection.max_correction_gain",
+                            f"value {params['max_correction_gain']}: must equal "
+                            f"steps.pressure_correction.max_correction_gain "
+                            f"({pc.get('max_correction_gain')})")
+
+    def setup(self, p):
+        n = p.n
+        self.shepard = np.zeros(n)
+        self.corr = np.zeros((n, p.dim, p.dim))
+        self.s0 = lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
+        for b in self.ctx.boundaries.items:
+            if not b.has_pressure_map():
+                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
+                                "the pressure_projection step needs boundaries whose pressure "
+                                "is an affine map of the fluid pressure (a tank: "
+                                "wall_pressure = 'static')")
+
+    def __call__(self, p, nbrs, dt):
+        from scipy import sparse
+        from scipy.sparse.linalg import cg
+
+        a, b = _fluid(p)
+        nf, n, dim = p.n_fluid, p.n, p.dim
+        pairs = nbrs.pairs(p.position)
+        flag = p["free_surface"]
+        sph.shepard_sum(pairs, p.mass, p.density, a, b, self.shepard)
+        _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
+        sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, 0, n, self.corr)
+        sph.limit_correction(self.corr, self.p["max_correction_gain"], a, b)
+        start = np.zeros(nf + 1, dtype=np.int64)
+        np.cumsum(2 * dim * pairs[0][:nf], out=start[1:])
+        rows = np.empty(start[-1], dtype=np.int64)
+        cols = np.empty(start[-1], dtype=np.int64)
+        vals = np.empty(start[-1])
+        sph.gradient_corrected_triplets(pairs, p.mass, p.density, self.corr, a, b, start, rows,
+                                        cols, vals)
+        grad = sparse.csr_matrix((vals, (rows, cols)), shape=(nf * dim, n))
+        # all pressures as fluid pressures: P = E P_fluid + e
+        er, ec, ew = [np.arange(nf)], [np.arange(nf)], [np.ones(nf)]
+        e = np.zeros(n)
+        for boundary, pmap in self.ctx.boundaries.pressure_maps(p, nbrs):
+            if pmap is None:
+                raise CaseError(self.ctx.source, f"boundaries.{boundary.name}",
+                                "gives no pressure map now (pressure_projection needs one)")
+            er.append(pmap.rows)
+            ec.append(pmap.cols)
+            ew.append(pmap.weights)
+            e[pmap.offset_rows] = pmap.offset
+        expand = sparse.csr_matrix((np.concatenate(ew), (np.concatenate(er), np.concatenate(ec))),
+                                   shape=(n, nf))
+        g_fluid = (grad @ expand).tocsc()
+        unknown = np.flatnonzero((flag[:nf] < 0.5) & (np.diff(g_fluid.indptr) > 0))
+        g_u = g_fluid[:, unknown]
+        weight = np.repeat(p.mass[:nf], dim)
+        target = p.velocity[:nf].ravel() / dt - grad @ e
+        normal = (g_u.T @ sparse.diags(weight) @ g_u).tocsr()
+        rhs = g_u.T @ (weight * target)
+        sol, _ = cg(normal, rhs, x0=p.pressure[unknown], rtol=self.p["rtol"], atol=0.0,
+                    maxiter=self.p["max_iterations"])
+        p.pressure[:nf] = 0.0
+        p.pressure[unknown] = sol
+        p.pressure[nf:] = expand[nf:] @ p.pressure[:nf] + e[nf:]
+        return p
+
+
 @njit(cache=True, parallel=True)
 def _scale_by_inverse(v, rho, i0, i1):
     for i in prange(i0, i1):

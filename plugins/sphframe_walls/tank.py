@@ -15,6 +15,9 @@ Wall pressure (``wall_pressure``):
   particle takes a kernel average of the fluid pressure extrapolated with the projection's
   normal-velocity condition and the fluid's own tangential pressure gradient (see
   :func:`_extrapolate_pressure`).
+* ``"static"`` (for ``pressure_projection``): the kernel average of the fluid pressure plus the
+  hydrostatic difference, P_w = sum_f W_wf (P_f + rho_f g . (r_w - r_f)) / sum_f W_wf (Adami et
+  al. 2012 for walls at rest), an affine map of the fluid pressure (:meth:`Tank.pressure_map`).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 from numba import njit, prange
 from scipy.spatial import cKDTree
 
-from sphframe import DUMMY, WALL, Boundary, CaseError, Param
+from sphframe import DUMMY, WALL, Boundary, CaseError, Param, PressureMap
 from sphframe import operators as sph
 
 
@@ -65,6 +68,27 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
                 gn += grad[f, k] * normal[w, k]
                 gd += grad[f, k] * rij[w, n, k]
             num += (pressure[f] + gd - gn * dn + rho[f] * vn * dn / dt) * wk[w, n]
+            den += wk[w, n]
+        pressure[w] = num / den if den > 0.0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def _static_pressure(pairs, pressure, rho, g, n_fluid, k0, k1):
+    """P_w = sum_f W_wf (P_f + rho_f g . (r_w - r_f)) / sum_f W_wf over the fluid neighbours f
+    of each boundary particle w in [k0, k1); 0 where w has none."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for w in prange(k0, k1):
+        num = 0.0
+        den = 0.0
+        for n in range(count[w]):
+            f = index[w, n]
+            if f >= n_fluid:
+                continue
+            gd = 0.0
+            for k in range(dim):  # rij = r_w - r_f
+                gd += g[k] * rij[w, n, k]
+            num += (pressure[f] + rho[f] * gd) * wk[w, n]
             den += wk[w, n]
         pressure[w] = num / den if den > 0.0 else 0.0
 
@@ -126,8 +150,10 @@ class Tank(Boundary):
                                "dummy particle takes the fluid pressure extrapolated with the "
                                "projection's normal-velocity condition (after Adami et al. "
                                "2012; use with continuity boundary_flux = false, "
-                               "see docs/validation.md)", str,
-                               choices=("solved", "extrapolated")),
+                               "see docs/validation.md); 'static': the fluid pressure "
+                               "extrapolated with the hydrostatic gradient only, an affine map "
+                               "of the fluid pressure (for the pressure_projection step)", str,
+                               choices=("solved", "extrapolated", "static")),
         "max_correction_gain": Param(10.0, "with wall_pressure = 'extrapolated': fluid "
                                      "particles whose fluid-only gradient-correction matrix "
                                      "amplifies more than this (the tip of a thin jet along a "
@@ -216,6 +242,14 @@ class Tank(Boundary):
             self.normal[block] = to_inside / np.linalg.norm(to_inside, axis=1, keepdims=True)
 
     def update_pressure(self, particles, nbrs, dt):
+        if self.p["wall_pressure"] == "static":
+            pairs = nbrs.pairs(particles.position)
+            g = np.asarray(self.ctx.gravity_m_s2, float)
+            for block in (self.walls, self.dummies):
+                if len(block):
+                    _static_pressure(pairs, particles.pressure, particles.density, g,
+                                     self.n_fluid, int(block[0]), int(block[-1]) + 1)
+            return
         if self.p["wall_pressure"] == "extrapolated":
             pairs = nbrs.pairs(particles.position)
             # the fluid's own pressure gradient, from fluid neighbours only (no wall value)
@@ -232,6 +266,32 @@ class Tank(Boundary):
             return
         _dummy_pressure(particles.pressure, self.dummies, self.parents, self.offset_dot_g,
                         self.ctx.rho0_kg_m3)
+
+    def has_pressure_map(self):
+        return self.p["wall_pressure"] == "static"
+
+    def pressure_map(self, particles, nbrs):
+        """With ``wall_pressure = "static"``: the weights W_wf / sum_f W_wf of each boundary
+        particle w on its fluid neighbours f, and the offset sum_f W_wf rho_f g . (r_w - r_f) /
+        sum_f W_wf [Pa]; None otherwise (the other wall pressures depend on the velocity or are
+        solved)."""
+        if self.p["wall_pressure"] != "static":
+            return None
+        count, index, rij, fk, wk, w0 = nbrs.pairs(particles.position)
+        own = np.concatenate([self.walls, self.dummies])
+        slots = np.arange(index.shape[1])[None, :] < count[own][:, None]
+        rows = np.repeat(own, count[own])
+        cols = index[own][slots]
+        w = wk[own][slots]
+        fluid = cols < self.n_fluid
+        rows, cols, w, r = rows[fluid], cols[fluid], w[fluid], rij[own][slots][fluid]
+        total = np.bincount(rows, weights=w, minlength=particles.n)
+        weights = w / total[rows]
+        g = np.asarray(self.ctx.gravity_m_s2, float)
+        offset = np.bincount(rows, weights=weights * particles.density[cols] * (r @ g),
+                             minlength=particles.n)
+        return PressureMap(rows=rows, cols=cols, weights=weights, offset_rows=own,
+                           offset=offset[own])
 
     def enforce(self, particles):
         if not self.p["safeguard"]:
