@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from scipy import sparse
+from scipy.sparse.linalg import cg
 
 from sphframe import FLUID, WALL, CaseError, Operator, Param
 from sphframe import operators as sph
@@ -300,9 +302,6 @@ class PressureProjection(Operator):
                                 "wall_pressure = 'static')")
 
     def __call__(self, p, nbrs, dt):
-        from scipy import sparse
-        from scipy.sparse.linalg import cg
-
         a, b = _fluid(p)
         nf, n, dim = p.n_fluid, p.n, p.dim
         pairs = nbrs.pairs(p.position)
