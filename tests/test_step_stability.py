@@ -164,3 +164,20 @@ def test_projection_needs_the_corrected_gradient():
     case["steps"]["pressure_correction"]["gradient"] = "symmetric"
     with pytest.raises(sphframe.CaseError, match="pressure_correction.gradient"):
         sphframe.prepare(case, SMALL_TANK)
+
+
+def test_tank_pressure_map_agrees_with_update_pressure():
+    # the solver relies on the map; the other steps see what update_pressure sets
+    sim = sphframe.prepare(projection_case(), SMALL_TANK)
+    p = sim.particles
+    nf = p.n_fluid
+    sim.nbrs.build(p.position)
+    rng = np.random.default_rng(3)
+    p.pressure[:nf] = rng.uniform(0.0, 2000.0, nf)
+    (tank, pmap), = sim.boundaries.pressure_maps(p, sim.nbrs)
+    mapped = np.zeros(p.n)
+    np.add.at(mapped, pmap.rows, pmap.weights * p.pressure[pmap.cols])
+    mapped[pmap.offset_rows] += pmap.offset
+    tank.update_pressure(p, sim.nbrs, sim.dt)
+    assert np.allclose(mapped[nf:], p.pressure[nf:], rtol=1e-12, atol=1e-9)
+    assert np.abs(p.pressure[nf:]).max() > 0.0
