@@ -181,3 +181,18 @@ def test_tank_pressure_map_agrees_with_update_pressure():
     tank.update_pressure(p, sim.nbrs, sim.dt)
     assert np.allclose(mapped[nf:], p.pressure[nf:], rtol=1e-12, atol=1e-9)
     assert np.abs(p.pressure[nf:]).max() > 0.0
+
+
+def test_tank_static_walls_continue_hydrostatic_pressure():
+    # P_w = sum_f W (P_f + rho g.(r_w - r_f)) / sum_f W is exact for a hydrostatic fluid
+    sim = sphframe.prepare(projection_case(), SMALL_TANK)
+    p = sim.particles
+    nf = p.n_fluid
+    sim.nbrs.build(p.position)
+    y_s = 0.3
+    p.pressure[:nf] = 1000.0 * 9.81 * (y_s - p.position[:nf, 1])
+    sim.boundaries.update_pressure(p, sim.nbrs, sim.dt)
+    (tank, pmap), = sim.boundaries.pressure_maps(p, sim.nbrs)
+    reached = np.unique(pmap.rows)
+    exact = 1000.0 * 9.81 * (y_s - p.position[reached, 1])
+    assert np.allclose(p.pressure[reached], exact, rtol=1e-12, atol=1e-8)

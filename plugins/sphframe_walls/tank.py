@@ -73,27 +73,6 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
 
 
 @njit(cache=True, parallel=True)
-def _static_pressure(pairs, pressure, rho, g, n_fluid, k0, k1):
-    """P_w = sum_f W_wf (P_f + rho_f g . (r_w - r_f)) / sum_f W_wf over the fluid neighbours f
-    of each boundary particle w in [k0, k1); 0 where w has none."""
-    count, index, rij, fk, wk, w0 = pairs
-    dim = rij.shape[2]
-    for w in prange(k0, k1):
-        num = 0.0
-        den = 0.0
-        for n in range(count[w]):
-            f = index[w, n]
-            if f >= n_fluid:
-                continue
-            gd = 0.0
-            for k in range(dim):  # rij = r_w - r_f
-                gd += g[k] * rij[w, n, k]
-            num += (pressure[f] + rho[f] * gd) * wk[w, n]
-            den += wk[w, n]
-        pressure[w] = num / den if den > 0.0 else 0.0
-
-
-@njit(cache=True, parallel=True)
 def _push_back(pos, vel, n_fluid, lo, hi, closed_top, gap):
     """Fluid particles found beyond a wall surface are put back ``gap`` inside it and lose
     their velocity component into the wall. Returns (how many were moved, deepest
@@ -242,13 +221,10 @@ class Tank(Boundary):
             self.normal[block] = to_inside / np.linalg.norm(to_inside, axis=1, keepdims=True)
 
     def update_pressure(self, particles, nbrs, dt):
-        if self.p["wall_pressure"] == "static":
-            pairs = nbrs.pairs(particles.position)
-            g = np.asarray(self.ctx.gravity_m_s2, float)
-            for block in (self.walls, self.dummies):
-                if len(block):
-                    _static_pressure(pairs, particles.pressure, particles.density, g,
-                                     self.n_fluid, int(block[0]), int(block[-1]) + 1)
+        if self.p["wall_pressure"] == "static":  # one formula: the map the solvers use
+            m = self.pressure_map(particles, nbrs)
+            particles.pressure[m.offset_rows] = m.offset
+            np.add.at(particles.pressure, m.rows, m.weights * particles.pressure[m.cols])
             return
         if self.p["wall_pressure"] == "extrapolated":
             pairs = nbrs.pairs(particles.position)
