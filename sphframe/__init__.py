@@ -4,10 +4,11 @@ Public API for users (:func:`run`) and plugin authors (base classes, parameters,
 SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 """
 
-from . import operators
+from . import linalg, operators
 from .api import RunResult, prepare, run
-from .errors import CaseError, PluginError, RunAborted
-from .interfaces import Boundary, BoundarySet, Context, Operator, PressureMap, RheologyLaw, Writer
+from .errors import CaseError, PluginError, RunAborted, StepFailed
+from .interfaces import (Boundary, BoundarySet, Context, Operator, PressureMap, RheologyLaw,
+                         Scheme, Writer)
 from .kernels import Kernel
 from .neighbours import NeighbourList
 from .params import Param
@@ -17,8 +18,9 @@ from .plugins import Plugins, hookimpl
 __version__ = "0.1.0"
 
 __all__ = [
-    "run", "prepare", "RunResult", "CaseError", "PluginError", "RunAborted",
-    "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Writer",
+    "run", "prepare", "RunResult", "CaseError", "PluginError", "RunAborted", "StepFailed",
+    "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
+    "Writer",
     "Kernel", "NeighbourList", "Param", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
-    "Plugins", "hookimpl", "operators",
+    "Plugins", "hookimpl", "linalg", "operators",
 ]

@@ -86,7 +86,7 @@ def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = No
     """Load, layer and validate a case and build the :class:`Simulation` without running it.
 
     ``overrides`` maps dotted keys (or the shortcuts ``tf``, ``dx``, ``dt``, ``out``,
-    ``threads``) to values. Raises :class:`CaseError` for bad input and
+    ``threads``) to values; ``dt`` also sets ``time.step = "fixed"``. Raises :class:`CaseError` for bad input and
     :class:`PluginError` when a plugin does not load; nothing is written.
     """
     if not isinstance(case, (Mapping, str, Path)):
@@ -104,6 +104,8 @@ def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = No
     dotted = {}
     for k, v in (overrides or {}).items():
         dotted[SHORTCUTS.get(k, k)] = v
+        if k == "dt" and v is not None:   # a given step is a fixed step
+            dotted.setdefault("time.step", "fixed")
     try:
         raw = apply_overrides(raw, dotted, src)
         resolved = resolve(raw, pl, src)

@@ -29,7 +29,23 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
     },
     "time": {
         "end_s": Param(1.0, "simulated end time", ge=0.0),
-        "dt_s": Param(5e-4, "time step (fixed)", gt=0.0),
+        "step": Param("adaptive", "'adaptive': dt = min(cfl h/|v|max, viscous h^2/nu_max, "
+                      "force sqrt(h/|a|max), dt_max_s), shortened to land on every frame; "
+                      "'fixed': dt = dt_s throughout", str, choices=("adaptive", "fixed")),
+        "dt_s": Param(5e-4, "the time step with step = 'fixed'; with 'adaptive' the first "
+                            "step at most", gt=0.0),
+        "cfl": Param(0.3, "C_cfl: dt <= C_cfl h / |v|max (advection)", gt=0.0, le=1.0),
+        "viscous": Param(0.125, "C_visc: dt <= C_visc h^2 / nu_max (explicit viscosity)",
+                         gt=0.0, le=1.0),
+        "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the largest of "
+                             "the body force and the fluid's acceleration in the last step",
+                       gt=0.0, le=1.0),
+        "dt_max_s": Param(3e-3, "largest adaptive step (the step at rest; see "
+                                "docs/method.md for why 3 ms)", gt=0.0),
+        "dt_min_s": Param(1e-7, "an adaptive step below this stops the run with its cause",
+                          gt=0.0),
+        "growth": Param(1.25, "an adaptive step grows by at most this factor per step",
+                        gt=1.0),
     },
     "physics": {
         "gravity_m_s2": Param([0.0, -9.81], "body force per unit mass (one entry per axis)",
@@ -56,8 +72,10 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "law": Param(REQUIRED, "apparent-viscosity law (see `sphframe plugins`)", str),
     },
     "scheme": {
-        "steps": Param(REQUIRED, "the step operators, in the order one time step runs them",
-                       list, item=str),
+        "name": Param("default", "a registered scheme (see `sphframe plugins`): its steps and "
+                      "the parameter defaults they need", str),
+        "steps": Param(None, "the step operators, in the order one time step runs them "
+                       "(default: the named scheme's)", list, item=str),
     },
     "output": {
         "dir": Param("", "output folder (default results/<case.name>)", str),
@@ -208,11 +226,16 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     _check_fluid_count(case, src)
 
     ops = plugins.operators
+    schemes = plugins.schemes
     case["scheme"] = _validate_section(raw, "scheme", CORE_SCHEMA["scheme"], src, dim,
-                                       {"steps": ops.names()})
+                                       {"steps": ops.names(), "name": schemes.names()})
+    scheme = schemes.get(case["scheme"]["name"])
+    if case["scheme"]["steps"] is None:
+        case["scheme"]["steps"] = list(scheme.steps)
     if not case["scheme"]["steps"]:
         raise CaseError(src, "scheme.steps", "empty: list at least one step operator")
-    case["steps"] = _plugin_tables(raw, "steps", ops, src, dim, case["scheme"]["steps"], plugins)
+    case["steps"] = _plugin_tables(raw, "steps", ops, src, dim, case["scheme"]["steps"], plugins,
+                                   defaults=scheme.step_params)
 
     if "rheology" in raw:
         laws = plugins.rheology
@@ -227,7 +250,7 @@ def resolve(raw: dict, plugins, src: str) -> dict:
         case["rheology"] = _validate_section(raw, "rheology", spec, src, dim,
                                              {"law": laws.names()})
     case["boundaries"] = _plugin_tables(raw, "boundaries", plugins.boundaries, src, dim, None,
-                                        plugins)
+                                        plugins, defaults=scheme.boundary_params)
     writers = plugins.writers
     seen = set()
     for n, w in enumerate(case["output"]["writers"]):
@@ -308,8 +331,9 @@ def _validate_blocks(blocks, src, dim):
     return out
 
 
-def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None):
-    """Validate ``[section.<name>]`` tables against the registered classes' ``params``."""
+def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None, defaults=None):
+    """Validate ``[section.<name>]`` tables against the registered classes' ``params``;
+    ``defaults`` (name -> table, from the scheme) lie between the plugin's and the case's."""
     tables = raw.get(section)
     if tables is None:
         tables = {}
@@ -329,7 +353,11 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None
     out = {}
     for name in names:
         cls = registry.get(name)
-        out[name] = _validate_section({f"{section}.{name}": tables.get(name)}, f"{section}.{name}",
+        table = tables.get(name)
+        layered = (defaults or {}).get(name)
+        if layered and (table is None or isinstance(table, dict)):
+            table = {**layered, **(table or {})}
+        out[name] = _validate_section({f"{section}.{name}": table}, f"{section}.{name}",
                                       cls.params, src, dim)
     return out
 

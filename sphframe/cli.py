@@ -20,6 +20,8 @@ def _overrides(args) -> dict:
         v = getattr(args, flag)
         if v is not None:
             out[key] = v
+            if flag == "dt":   # a given step is a fixed step
+                out["time.step"] = "fixed"
     for item in args.set or []:
         k, eq, v = item.partition("=")
         if not eq or not k.strip():
@@ -34,7 +36,7 @@ def cmd_run(args) -> int:
     sim = prepare(args.case, _overrides(args))
     make_output_dir(sim)
     print(f"sphframe: {sim.source}: {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
-          f"dt = {sim.dt:g} s, to t = {sim.case['time']['end_s']:g} s -> {sim.out_dir}",
+          f"{sim.step_text()}, to t = {sim.case['time']['end_s']:g} s -> {sim.out_dir}",
           file=sys.stderr)
     try:
         s = sim.run()
@@ -91,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")
     r.add_argument("--tf", type=float, help="end time [s] (time.end_s)")
     r.add_argument("--dx", type=float, help="particle spacing [m] (particles.dx_m)")
-    r.add_argument("--dt", type=float, help="time step [s] (time.dt_s)")
+    r.add_argument("--dt", type=float, help="fixed time step [s] (time.dt_s, time.step = "
+                   "'fixed')")
     r.add_argument("--out", help="output folder (output.dir)")
     r.add_argument("--threads", type=int, help="numba threads (run.threads)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",

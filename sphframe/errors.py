@@ -30,5 +30,15 @@ class RunAborted(Exception):
         super().__init__(f"run stopped at t = {time_s:.6g} s (step {step}): {cause}")
 
 
+class StepFailed(Exception):
+    """Raised by a step operator that cannot complete the step (a linear solve that does not
+    converge, a law that returns an invalid value); the scheduler stops the run as it does
+    for a blow-up, naming the time, the step and ``cause`` (exit code 1)."""
+
+    def __init__(self, cause: str):
+        self.cause = cause
+        super().__init__(cause)
+
+
 class PluginError(Exception):
     """A plugin registered something inconsistent (duplicate name, bad declaration)."""

@@ -61,6 +61,16 @@ def sphframe_register_cases(registry):
 
 
 @hookspec
+def sphframe_register_schemes(registry):
+    """Called once at start-up: add named schemes with ``registry.add(name, scheme, doc)``.
+
+    ``scheme`` is a :class:`sphframe.Scheme`: the ordered step list and the parameter defaults
+    it needs. A case selects one with ``[scheme] name = "<name>"`` (default ``"default"``)
+    and may replace its step list with ``[scheme] steps = [...]``. Returns nothing.
+    """
+
+
+@hookspec
 def sphframe_configure(case):
     """Called after the case is resolved and validated, before particles are made.
 

@@ -43,6 +43,24 @@ class Context:
     t_s: float = 0.0
 
 
+@dataclass(frozen=True)
+class Scheme:
+    """A named time-integration scheme: the step operators one time step runs, in order, and
+    the parameter defaults it needs (layered between the plugins' own defaults and the case
+    file: plugin default <- scheme <- case file <- command line).
+
+    ``steps`` are step-operator names; ``step_params`` maps a step name to its
+    ``[steps.<name>]`` defaults; ``boundary_params`` maps a boundary table name
+    (``[boundaries.<name>]``) to defaults for it, for schemes that need a particular boundary
+    condition (e.g. a pressure map).
+    """
+
+    steps: tuple
+    step_params: dict = field(default_factory=dict)
+    boundary_params: dict = field(default_factory=dict)
+    description: str = ""
+
+
 class Operator:
     """One step of the time-integration pipeline: ``particles = op(particles, nbrs, dt)``.
 
@@ -60,6 +78,9 @@ class Operator:
     writes: ClassVar[tuple[str, ...]] = ()
     declares: ClassVar[dict[str, Any]] = {}
     params: ClassVar[dict[str, Param]] = {}
+    #: names of the numbers :meth:`report` gives (solver iterations, residual ...): they are
+    #: columns ``<step>.<key>`` of run.log, and their mean and maximum go to summary.json
+    report_keys: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, *, params: dict, ctx: Context):
         self.p = params
@@ -73,8 +94,15 @@ class Operator:
         raise NotImplementedError
 
     def max_dt(self, particles) -> float:
-        """The largest stable step this operator allows now [s] (``inf`` if it sets no limit)."""
+        """The largest stable step this operator allows now [s] (``inf`` if it sets no limit).
+
+        Called before every adaptive step (``time.step = "adaptive"``); the coefficients of
+        the usual limits are the case's ``time`` keys (``self.ctx.case["time"]``)."""
         return float("inf")
+
+    def report(self) -> tuple:
+        """The numbers named by ``report_keys`` for the last call (e.g. iterations)."""
+        return ()
 
 
 class RheologyLaw:

@@ -176,6 +176,8 @@ class NeighbourList:
                              f"{kernel.support} m")
         self._pairs = None
         self._fresh = False
+        self._epoch = 0          # counts position changes; derived quantities compare with it
+        self._derived = {}
         self.lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
         # cells a hair larger than the radius: rounding in floor() can never put two points
@@ -216,6 +218,7 @@ class NeighbourList:
         self.at_build[:] = pos
         self.builds += 1
         self._fresh = False
+        self._epoch += 1
 
     def moved(self) -> None:
         """Say that positions changed: the next :meth:`pairs` recomputes the pair geometry.
@@ -224,6 +227,30 @@ class NeighbourList:
         whose ``writes`` include ``position``.
         """
         self._fresh = False
+        self._epoch += 1
+
+    def fields_changed(self) -> None:
+        """Say that particle fields that derived quantities read (the density) changed at the
+        same positions: the pair table stays, :meth:`derived` quantities are recomputed."""
+        self._epoch += 1
+
+    def derived(self, key, make, fill):
+        """A quantity computed once per set of positions, like the pair table, and shared by
+        every step that asks for it under the same ``key`` (e.g. the gradient-correction
+        matrices or the free-surface marks).
+
+        ``make()`` allocates the array on first use (once per run); ``fill(out)`` computes it in
+        place at the current positions, and runs again only after :meth:`build`,
+        :meth:`moved` or :meth:`fields_changed`. The key must name everything the result depends on besides the
+        positions (its parameters). Returns the array.
+        """
+        entry = self._derived.get(key)
+        if entry is None:
+            entry = self._derived[key] = [make(), -1]
+        if entry[1] != self._epoch:
+            fill(entry[0])
+            entry[1] = self._epoch
+        return entry[0]
 
     def pairs(self, pos: np.ndarray):
         """The pair table at positions ``pos`` (n, dim) [m]: a tuple

@@ -16,7 +16,7 @@ import pluggy
 
 from . import hookspecs
 from .errors import CaseError, PluginError
-from .interfaces import Boundary, Operator, RheologyLaw, Writer
+from .interfaces import Boundary, Operator, RheologyLaw, Scheme, Writer
 from .params import suggest
 from .registry import Registry
 
@@ -35,6 +35,7 @@ REGISTRY_SPECS = {
     "boundaries": ("boundary type", Boundary, True),
     "writers": ("writer", Writer, True),
     "cases": ("case", "path", False),
+    "schemes": ("scheme", ("instance", Scheme), True),
 }
 REGISTRY_KINDS = tuple(REGISTRY_SPECS)
 

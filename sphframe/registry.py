@@ -58,6 +58,11 @@ class Registry:
             if not isinstance(obj, (str, Path)):
                 raise PluginError(f"{who}: expected a path to a TOML case file, got {obj!r}")
             return
+        if isinstance(self.base, tuple):  # ("instance", cls): registered objects are instances
+            if not isinstance(obj, self.base[1]):
+                raise PluginError(f"{who}: expected a sphframe.{self.base[1].__name__}, "
+                                  f"got {obj!r}")
+            return
         if self.base is not None:
             if not (isinstance(obj, type) and issubclass(obj, self.base)):
                 raise PluginError(f"{who}: expected a subclass of sphframe.{self.base.__name__}, "

@@ -20,7 +20,7 @@ from numba import njit, prange
 
 from . import geometry
 from .case import to_toml
-from .errors import CaseError, RunAborted
+from .errors import CaseError, RunAborted, StepFailed
 from .fileio import write_json, write_text
 from .interfaces import BoundarySet, Context
 from .kernels import Kernel
@@ -35,28 +35,53 @@ BYTES_PER_PARTICLE = 4000
 
 
 @njit(cache=True, parallel=True)
-def _health(pos, vel, rho, n_fluid, lo, hi):
-    """(bad count, outside count, max |v|, min rho, max rho) over the fluid block."""
+def _health(pos, vel, vel_n, rho, n_fluid, lo, hi, dt):
+    """(bad count, outside count, max |v|, min rho, max rho, max |v - v_n| / dt) over the
+    fluid block."""
     dim = pos.shape[1]
     bad = 0
     outside = 0
     vmax = 0.0
+    amax = 0.0
     rmin = np.inf
     rmax = -np.inf
     for i in prange(n_fluid):
         v2 = 0.0
+        a2 = 0.0
         out = 0
         for k in range(dim):
             v2 += vel[i, k] * vel[i, k]
+            dv = vel[i, k] - vel_n[i, k]
+            a2 += dv * dv
             if not (pos[i, k] >= lo[k] and pos[i, k] <= hi[k]):
                 out = 1
         if not (v2 == v2) or not (rho[i] == rho[i]):
             bad += 1
         outside += out
         vmax = max(vmax, v2)
+        amax = max(amax, a2)
         rmin = min(rmin, rho[i])
         rmax = max(rmax, rho[i])
-    return bad, outside, math.sqrt(vmax), rmin, rmax
+    return bad, outside, math.sqrt(vmax), rmin, rmax, math.sqrt(amax) / dt
+
+
+@njit(cache=True, parallel=True)
+def _mechanical_energy(pos, vel, mass, g, n_fluid):
+    """sum over the fluid of m (|v|^2 / 2 - g . r) [J (per metre in 2-D)]."""
+    e = 0.0
+    for i in prange(n_fluid):
+        s = 0.0
+        for k in range(pos.shape[1]):
+            s += 0.5 * vel[i, k] * vel[i, k] - g[k] * pos[i, k]
+        e += mass[i] * s
+    return e
+
+
+def threads_for(requested: int) -> int:
+    """The numba thread count for ``run.threads`` (0 = every core this process may use)."""
+    if requested:
+        return requested
+    return min(len(os.sched_getaffinity(0)), numba.config.NUMBA_NUM_THREADS)
 
 
 class Simulation:
@@ -118,6 +143,8 @@ class Simulation:
                         for w in case["output"]["writers"]]
         self.setup_s = time.perf_counter() - t0
         self.stats = {}
+        self.dt_limit = case["time"]["step"]
+        self._land = None
         self.corrected = 0
 
     # ------------------------------------------------------------------ set-up helpers
@@ -181,14 +208,56 @@ class Simulation:
             op = cls(params=self.case["steps"][name], ctx=self.ctx)
             op.name = name
             op.moves = "position" in cls.writes  # its pair geometry must then be recomputed
+            op.changes_density = "density" in cls.writes  # quantities derived from it too
             ops.append(op)
         for op in ops:
             op.setup(p)
         return ops
 
     # ------------------------------------------------------------------ the time loop
-    def advance(self):
-        """One time step n -> n+1: neighbours, then every operator in order, then boundaries."""
+    def step_text(self) -> str:
+        """'dt = 0.0005 s (fixed)' or 'adaptive dt <= 0.01 s', for messages."""
+        tc = self.case["time"]
+        return (f"dt = {tc['dt_s']:g} s (fixed)" if tc["step"] == "fixed"
+                else f"adaptive dt <= {tc['dt_max_s']:g} s")
+
+    def next_dt(self, t_stop: float) -> float:
+        """The step to take now: fixed, or the adaptive limits (``time`` keys), shortened so
+        that the step lands on ``t_stop`` (the next frame or the end) without leaving a sliver.
+        Sets ``self.dt_limit`` to the name of the limit that decided."""
+        tc = self.case["time"]
+        left = t_stop - self.t
+        if tc["step"] == "fixed":
+            dt, limit = tc["dt_s"], "fixed"
+        else:
+            h = self.ctx.h_m
+            vmax = self.stats.get("vmax", 0.0)
+            amax = max(self.stats.get("amax", 0.0), self._g)
+            limits = [("dt_max", tc["dt_max_s"]),
+                      ("cfl", tc["cfl"] * h / vmax if vmax > 0 else math.inf),
+                      ("force", tc["force"] * math.sqrt(h / amax) if amax > 0 else math.inf),
+                      ("growth", tc["growth"] * self.dt if self.step else tc["dt_s"])]
+            for op in self.ops:
+                limits.append((op.name, op.max_dt(self.particles)))
+            limit, dt = min(limits, key=lambda kv: kv[1])
+            if not dt >= tc["dt_min_s"]:
+                raise StepFailed(f"the adaptive time step collapsed to {dt:.3e} s, below "
+                                 f"time.dt_min_s = {tc['dt_min_s']:g} s (limit: {limit}; "
+                                 f"max |v| = {vmax:.4g} m/s, max |a| = {amax:.4g} m/s^2)")
+        self._land = None
+        if left <= dt * (1.0 + 1e-9):
+            dt, limit = left, (limit if left >= dt * (1.0 - 1e-9) else "frame")
+            self._land = t_stop  # the step ends exactly on the frame time, not a rounding off
+        elif left < 2.0 * dt:   # two even steps rather than a full one and a sliver
+            dt, limit = 0.5 * left, "frame"
+        self.dt_limit = limit
+        return dt
+
+    def advance(self, dt: float | None = None):
+        """One time step n -> n+1 of ``dt`` [s] (default ``self.dt``): neighbours, then every
+        operator in order, then boundaries."""
+        if dt is not None:
+            self.dt = dt
         p, dt = self.particles, self.dt
         re = self.case["particles"]["reorder_every"]
         # Verlet list: pairs closer than 2h may appear during this step only if two particles
@@ -215,79 +284,119 @@ class Simulation:
             p = op(p, self.nbrs, dt)
             if op.moves:
                 self.nbrs.moved()
+            elif op.changes_density:
+                self.nbrs.fields_changed()
         self.boundaries.move(p, self.t, dt)
         self.corrected += self.boundaries.enforce(p)
-        self.t += dt
+        self.t = self._land if self._land is not None else self.t + dt
+        self._land = None
         self.step += 1
 
     def _check(self):
         p = self.particles
-        bad, outside, vmax, rmin, rmax = _health(p.position, p.velocity, p.density, p.n_fluid,
-                                                 self.domain[0], self.domain[1])
-        self.stats = {"vmax": vmax, "rho_min": rmin, "rho_max": rmax}
+        bad, outside, vmax, rmin, rmax, amax = _health(
+            p.position, p.velocity, p.velocity_n, p.density, p.n_fluid, self.domain[0],
+            self.domain[1], self.dt)
+        self.stats = {"vmax": vmax, "rho_min": rmin, "rho_max": rmax,
+                      "amax": amax if self.step else 0.0}
         if bad:
             return f"{bad} fluid particles have NaN velocity or density"
         if outside:
             return f"{outside} fluid particles left the domain {self.domain[0].tolist()} .. {self.domain[1].tolist()}"
         return None
 
+    def energy(self) -> float:
+        """The fluid's mechanical energy sum m (|v|^2/2 - g . r) [J, per metre in 2-D], the
+        potential measured from the origin."""
+        p = self.particles
+        return float(_mechanical_energy(p.position, p.velocity, p.mass, self.ctx.gravity_m_s2,
+                                        p.n_fluid))
+
     def run(self):
         """Run to ``time.end_s``; return the summary dict (also written to summary.json)."""
         case, p = self.case, self.particles
-        numba.set_num_threads(case["run"]["threads"] or numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(threads_for(case["run"]["threads"]))
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_text(self.out_dir / "case.toml", to_toml(case))
+        reports = [(op, f"{op.name}.{k}") for op in self.ops for k in op.report_keys]
+        report_names = [name for _, name in reports]
         logf = open(self.out_dir / "run.log", "w")
+        step_text = self.step_text()
         logf.write(f"# sphframe run of {self.source}: {p.n} particles ({p.n_fluid} fluid), "
-                   f"dt = {self.dt:g} s, dx = {self.ctx.dx_m:g} m, h = {self.ctx.h_m:g} m\n"
-                   "# step t_s dt_s vmax_m_s rho_min/rho0 rho_max/rho0 cfl corrected_total\n")
+                   f"{step_text}, dx = {self.ctx.dx_m:g} m, h = {self.ctx.h_m:g} m\n"
+                   "# step t_s dt_s dt_limit vmax_m_s rho_min/rho0 rho_max/rho0 cfl "
+                   "corrected_total" + "".join(f" {n}" for n in report_names) + "\n")
         t_end, interval = case["time"]["end_s"], case["output"]["interval_s"]
-        n_steps = max(0, int(math.ceil(t_end / self.dt - 1e-9)))
-        if case["run"]["max_steps"]:
-            n_steps = min(n_steps, case["run"]["max_steps"])
+        max_steps = case["run"]["max_steps"]
         self.plugins.hook.sphframe_run_start(sim=self)
         self._check()
         for w in self.writers:
             w.write(p, self.t, self.step)
-        next_out = interval
+        e0 = self.energy()
+        energy_t, energy_e = [0.0], [1.0]
+        frame_no = 1
+        next_out = min(interval, t_end)
         frames = 1
         bar = None
         if case["output"]["progress"] and sys.stderr.isatty():
             from tqdm import tqdm
-            bar = tqdm(total=n_steps, unit="step", desc=case["case"]["name"], leave=False)
+            bar = tqdm(total=t_end, unit="s", desc=case["case"]["name"], leave=False,
+                       bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]")
         status, cause, first_step_s, failed_at = "completed", None, 0.0, None
         rho0 = self.ctx.rho0_kg_m3
+        sums = np.zeros(len(reports))
+        peaks = np.zeros(len(reports))
+        dts = [math.inf, 0.0]
+        eps = 1e-9 * interval
         t_loop = time.perf_counter()
         try:
-            for _ in range(n_steps):
+            while self.t < t_end - eps and not (max_steps and self.step >= max_steps):
                 ts = time.perf_counter()
-                self.advance()
+                t_prev, step_prev = self.t, self.step
+                try:
+                    dt = self.next_dt(min(next_out, t_end))
+                    self.advance(dt)
+                    problem = self._check()
+                except StepFailed as e:
+                    problem = e.cause
+                    self.t, self.step = t_prev, step_prev + 1
                 if self.step == 1:
                     first_step_s = time.perf_counter() - ts
-                problem = self._check()
                 if problem:
                     status, cause, failed_at = "aborted", problem, self.t
                     for k, arr in self._backup.items():
                         p[k][:] = arr
-                    self.t -= self.dt  # back to the last good state, which is written below
+                    self.t = t_prev  # back to the last good state, which is written below
                     for w in self.writers:
                         w.write(p, self.t, self.step - 1, label="last_good")
                     break
+                dts[0], dts[1] = min(dts[0], self.dt), max(dts[1], self.dt)
+                values = [v for op in self.ops for v in op.report()]
+                for k, v in enumerate(values):
+                    sums[k] += v
+                    peaks[k] = max(peaks[k], v)
                 self.plugins.hook.sphframe_step_end(sim=self)
-                if self.step % case["output"]["log_every"] == 0 or self.step == n_steps:
+                at_frame = self.t >= next_out - eps
+                last = self.t >= t_end - eps or (max_steps and self.step >= max_steps)
+                if self.step % case["output"]["log_every"] == 0 or last:
                     s = self.stats
-                    logf.write(f"{self.step} {self.t:.6f} {self.dt:.3e} {s['vmax']:.4e} "
-                               f"{s['rho_min'] / rho0:.5f} {s['rho_max'] / rho0:.5f} "
-                               f"{s['vmax'] * self.dt / self.ctx.h_m:.3f} {self.corrected}\n")
+                    logf.write(f"{self.step} {self.t:.6f} {self.dt:.3e} {self.dt_limit} "
+                               f"{s['vmax']:.4e} {s['rho_min'] / rho0:.5f} "
+                               f"{s['rho_max'] / rho0:.5f} "
+                               f"{s['vmax'] * self.dt / self.ctx.h_m:.3f} {self.corrected}"
+                               + "".join(f" {v:.4g}" for v in values) + "\n")
                     logf.flush()
-                if self.t >= next_out - 1e-9 * interval or self.step == n_steps:
+                if at_frame or last:
                     for w in self.writers:
                         w.write(p, self.t, self.step)
                     frames += 1
-                    while next_out <= self.t + 1e-9 * interval:
-                        next_out += interval
+                    energy_t.append(self.t)
+                    energy_e.append(self.energy() / e0 if e0 else 0.0)
+                    while next_out <= self.t + eps and next_out < t_end:
+                        frame_no += 1
+                        next_out = min(frame_no * interval, t_end)
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(self.dt)
         finally:
             if bar is not None:
                 bar.close()
@@ -296,6 +405,7 @@ class Simulation:
                 w.close()
         steady_s = max(loop_s - first_step_s, 1e-12)
         steady_steps = max(self.step - 1, 0)
+        n_ok = max(self.step - (1 if status == "aborted" else 0), 1)
         summary = {
             "case": case["case"]["name"],
             "source": self.source,
@@ -306,7 +416,10 @@ class Simulation:
             "fluid_particles": int(p.n_fluid),
             "dim": p.dim,
             "dx_m": self.ctx.dx_m,
+            "time_step": case["time"]["step"],
             "dt_s": self.dt,
+            "dt_min_s": dts[0] if self.step else None,
+            "dt_max_s": dts[1] if self.step else None,
             "steps": int(self.step),
             "t_end_s": float(self.t),
             "frames": frames,
@@ -322,6 +435,12 @@ class Simulation:
             "boundaries": self.boundaries.diagnostics(),
             "vmax_m_s": float(self.stats.get("vmax", 0.0)),
             "fluid_mass": float(p.mass[: p.n_fluid].sum()),
+            "solver": {name: {"mean": float(sums[k] / n_ok), "max": float(peaks[k])}
+                       for k, name in enumerate(report_names)},
+            "energy": {"what": "fluid kinetic + potential energy over its initial value, "
+                               "at every frame (potential from the origin)",
+                       "E0_J": e0, "t_s": energy_t, "E_over_E0": energy_e,
+                       "max_E_over_E0": max(energy_e)},
         }
         self.plugins.hook.sphframe_run_end(sim=self, summary=summary)
         write_json(self.out_dir / "summary.json", summary)

@@ -24,10 +24,12 @@ import sphframe
 from sphframe.case import apply_overrides, parse_value, split_key
 
 ROOT = Path(__file__).resolve().parents[1]
-STILL = (ROOT / "cases" / "still_tank_paper.toml").read_text()
-DAM = (ROOT / "cases" / "dam_break.toml").read_text()
+# the paper's still tank with its scheme's step list written out, for the errors in step lists
 STEPS = ('steps = ["body_force", "viscosity", "move_intermediate", "continuity",\n'
          '         "pressure_explicit", "pressure_correction", "xsph", "move_final"]')
+STILL = (ROOT / "cases" / "still_tank_paper.toml").read_text().replace(
+    '[scheme]\nname = "paper"\n', '[scheme]\nname = "paper"\n' + STEPS + "\n")
+DAM = (ROOT / "cases" / "dam_break.toml").read_text()
 
 
 def cli_env(**extra) -> dict:
@@ -111,6 +113,7 @@ BAD = [
     Bad("wrong_length", edit("size_m = [1.0, 0.8]", "size_m = [1.0, 0.8, 0.5]"),
         needles=("boundaries.tank.size_m", "expected 2")),
     Bad("section_not_table", lambda: "time = 3\n" + STILL.replace("[time]\nend_s = 2.0\n"
+                                                                    'step = "fixed"\n'
                                                                     "dt_s = 5.0e-4\n", ""),
         needles=("'time'", "a table")),
     Bad("missing_rheology", edit('[rheology]\nlaw = "newtonian"\nmu_Pa_s = 1.0e-3\n', ""),

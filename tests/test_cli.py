@@ -104,8 +104,12 @@ def test_defaults_are_filled_in():
     case = sphframe.prepare(str(STILL)).case
     assert case["run"]["max_steps"] == 0
     assert case["particles"]["reorder_every"] == 25
-    assert case["steps"]["continuity"]["carry_density"] is False
+    assert case["steps"]["shifting"]["A"] == 2.0               # the plugin's own default
+    assert case["steps"]["pressure_correction"]["gradient"] == "corrected"  # the scheme's
+    assert case["boundaries"]["tank"]["wall_pressure"] == "static"          # the scheme's
     assert case["boundaries"]["tank"]["origin_m"] == [0.0, 0.0]
+    assert case["scheme"]["name"] == "default"
+    assert case["time"]["step"] == "adaptive"
     assert case["output"]["dir"] == str(Path("results") / "still_tank")
 
 

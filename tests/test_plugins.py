@@ -18,8 +18,7 @@ from sphframe import CaseError, Operator, Param, PluginError, Plugins, hookimpl
 
 ROOT = Path(__file__).resolve().parents[1]
 STILL = ROOT / "cases" / "still_tank_paper.toml"
-STEPS = ["body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
-         "pressure_correction", "xsph", "move_final"]
+STEPS = list(Plugins().schemes.get("paper").steps)  # the paper's scheme, as registered
 
 
 def cli_env(**extra) -> dict:

@@ -1,19 +1,15 @@
-"""Linear stability of one time step about hydrostatic rest (the bundled still-tank configuration).
+"""Linear stability of one time step about hydrostatic rest (the default scheme).
 
-A small tank (0.3 m x 0.2 m of water, dx = 0.02 m) is run to t = 1 s, when it is at rest to
-about 1e-4 m/s. The step map is then differentiated by finite differences: every component of
-the state that a step carries forward (fluid positions and velocities, the pressure and density
-of every particle) is perturbed in turn and one step is taken. A scheme that keeps water at rest
-for good has no eigenvalue of that Jacobian with modulus above 1.
+A small tank (0.3 m x 0.2 m of water, dx = 0.02 m) is brought to rest. The step map is then
+differentiated by finite differences: every component of the state that a step carries forward
+(fluid positions and velocities, the pressure and density of every particle) is perturbed in
+turn and one step is taken. A scheme that keeps water at rest for good has no eigenvalue of that
+Jacobian with modulus above 1.
 
-The bundled configuration has one: 1.00069 per step, a rotation of the particles round each
-bottom corner, driven by the extrapolated walls' normal-velocity term (the growth scales with
-it). Its e-folding time, 1 / (0.00069 / 5e-4 s) = 0.7 s, is what the full-size still tank shows
-from about 5 s on, and the tank blows up at about 15 s (docs/validation.md). The test records
-that as a strict xfail: it reports itself when the scheme is fixed.
-
-The ``pressure_projection`` step (the orthogonal, least-squares projection) in the same tank has
-no growing mode, and removes gravity at rest exactly in one step.
+The default scheme's implicit orthogonal projection has none, at the step it takes at rest
+(``time.dt_max_s``) and at a small one, and it removes gravity at rest exactly in one step. (The
+explicit configuration that was the bundled still tank before it had a corner mode growing by
+1.00069 per step: docs/validation.md.)
 """
 
 from __future__ import annotations
@@ -28,31 +24,26 @@ import sphframe
 
 CASES = Path(__file__).resolve().parent.parent / "cases"
 
+# the finite differences measure the exact step map: the solve is converged far below the
+# response to the perturbations (the default rtol = 1e-6 is relative to the whole g dt)
 SMALL_TANK = {"fluid.blocks": [{"lo_m": [0.0, 0.0], "hi_m": [0.3, 0.2]}],
               "boundaries.tank.size_m": [0.3, 0.4], "output.writers": [],
-              "output.progress": False, "time.end_s": 100.0}
+              "output.progress": False, "time.end_s": 100.0,
+              "steps.pressure_projection.rtol": 1e-12}
 
 
 def projection_case() -> dict:
-    """The bundled still tank with ``pressure_projection`` in place of ``pressure_explicit``,
-    statically extrapolated walls and no shifting."""
+    """The bundled still tank: the default scheme."""
     with open(CASES / "still_tank.toml", "rb") as f:
-        case = tomllib.load(f)
-    case["boundaries"]["tank"]["wall_pressure"] = "static"
-    case["scheme"]["steps"] = ["body_force", "viscosity", "move_intermediate", "continuity",
-                               "pressure_projection", "pressure_correction", "xsph",
-                               "move_final"]
-    for step in ("pressure_explicit", "shifting"):
-        del case["steps"][step]
-    case["steps"]["continuity"] = {"boundary_flux": False}
-    return case
+        return tomllib.load(f)
 
 
-def step_jacobian(case, overrides: dict, t_rest_s: float = 1.0):
-    """Finite-difference Jacobian of one step at t = t_rest_s, in units scaled so that its
-    entries are comparable (position 2e-6 m, velocity 1e-4 m/s, pressure 1 Pa, density
-    1e-3 kg/m^3), and the simulation it was taken from."""
+def step_jacobian(case, overrides: dict, t_rest_s: float = 1.0, dt: float = 5e-4):
+    """Finite-difference Jacobian of one step of ``dt`` [s] at t = t_rest_s (reached in steps
+    of ``dt``), in units scaled so that its entries are comparable (position 2e-6 m, velocity
+    1e-4 m/s, pressure 1 Pa, density 1e-3 kg/m^3), and the simulation it was taken from."""
     sim = sphframe.prepare(case, {**SMALL_TANK, **overrides})
+    sim.dt = dt
     p = sim.particles
     nf, n = p.n_fluid, p.n
     for _ in range(int(round(t_rest_s / sim.dt))):
@@ -94,45 +85,27 @@ def step_jacobian(case, overrides: dict, t_rest_s: float = 1.0):
     return jac * scale[None, :] / scale[:, None], sim
 
 
-@pytest.fixture(scope="module")
-def bundled_jacobian():
-    jac, sim = step_jacobian("still_tank", {})
-    return jac, sim
-
-
-def test_jacobian_reproduces_rest(bundled_jacobian):
-    # the linearisation is taken about rest: the state is at rest to 1e-4 m/s, else the
-    # eigenvalues below would describe a moving flow
-    _, sim = bundled_jacobian
-    p = sim.particles
-    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-3
-
-
-@pytest.mark.xfail(strict=True, reason="known limitation of the bundled still-tank "
-                   "configuration: a corner rotation mode grows by 0.07 % per step, fed by the "
-                   "extrapolated walls' normal-velocity term; the full-size tank blows up at "
-                   "about 15 s (docs/validation.md)")
-def test_still_tank_step_has_no_growing_mode(bundled_jacobian):
-    jac, _ = bundled_jacobian
-    growth = np.abs(np.linalg.eigvals(jac)).max()
-    assert growth <= 1.0 + 1e-5, f"largest |eigenvalue| of the step map = {growth:.6f}"
-
-
-@pytest.fixture(scope="module")
-def projection_jacobian():
-    return step_jacobian(projection_case(), {}, t_rest_s=0.5)
+@pytest.fixture(scope="module", params=[5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
+def projection_jacobian(request):
+    return step_jacobian(projection_case(), {}, t_rest_s=0.5, dt=request.param)
 
 
 def test_projection_is_at_rest(projection_jacobian):
     _, sim = projection_jacobian
     p = sim.particles
-    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-4
+    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
 
 
 def test_projection_step_has_no_growing_mode(projection_jacobian):
-    jac, _ = projection_jacobian
+    # at a small step and at the step the default takes at rest (time.dt_max_s). The largest
+    # eigenvalue is a zig-zag of the rows below the surface that grows at a fixed 0.0056 per
+    # second whatever the step (1.0000028 at 5e-4 s, 1.0000168 at 3e-3 s, 1.000056 at 1e-2 s),
+    # which is what sets the default dt_max_s
+    jac, sim = projection_jacobian
+    if sim.dt > 5e-4:
+        assert sim.dt == sim.case["time"]["dt_max_s"]
     growth = np.abs(np.linalg.eigvals(jac)).max()
-    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.6f}"
+    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
 
 
 def test_projection_removes_gravity_at_rest_in_one_step():
@@ -140,7 +113,7 @@ def test_projection_removes_gravity_at_rest_in_one_step():
     # particles), which the corrected gradient and the static walls reproduce exactly, so the
     # orthogonal projection removes all of it
     sim = sphframe.prepare(projection_case(), {**SMALL_TANK, "fluid.initial_pressure": "zero"})
-    sim.advance()
+    sim.advance(5e-4)
     p = sim.particles
     nf = p.n_fluid
     left = np.abs(p.velocity[:nf]).max() / (9.81 * sim.dt)
@@ -161,7 +134,7 @@ def test_projection_needs_static_walls():
 
 def test_projection_needs_the_corrected_gradient():
     case = projection_case()
-    case["steps"]["pressure_correction"]["gradient"] = "symmetric"
+    case["steps"] = {"pressure_correction": {"gradient": "symmetric"}}
     with pytest.raises(sphframe.CaseError, match="pressure_correction.gradient"):
         sphframe.prepare(case, SMALL_TANK)
 

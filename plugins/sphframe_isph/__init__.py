@@ -10,11 +10,11 @@ One time step, n -> n+1 (``scheme.steps`` in a case file lists them in this orde
 Registered through the ``sphframe`` entry-point group; uses only sphframe's public API.
 """
 
-from sphframe import hookimpl
+from sphframe import Scheme, hookimpl
 
+from .projection import PressureProjection
 from .steps import (BodyForce, Continuity, MoveFinal, MoveIntermediate, PressureCorrection,
-                    PressureExplicit, PressureProjection, Shifting, StartupDamping,
-                    Viscosity, XSPH)
+                    PressureExplicit, Shifting, StartupDamping, Viscosity, XSPH)
 
 OPERATORS = {
     "body_force": BodyForce,
@@ -29,6 +29,41 @@ OPERATORS = {
     "shifting": Shifting,
     "startup_damping": StartupDamping,
 }
+
+
+#: The paper's three-step scheme as published: explicit pressure (Eq. 17, one Jacobi sweep),
+#: the symmetric pressure gradient (Eq. 5), pressure solved on the wall layer.
+PAPER = Scheme(
+    steps=("body_force", "viscosity", "move_intermediate", "continuity", "pressure_explicit",
+           "pressure_correction", "xsph", "move_final"),
+    description="the paper's scheme as published: explicit pressure (Eq. 17), symmetric "
+                "gradient, walls solved (use with time.step = 'fixed')")
+
+#: sphframe's default: the same three steps with the pressure from an implicit orthogonal
+#: projection (docs/method.md), the corrected gradient it is the adjoint of, walls that
+#: extrapolate the fluid pressure hydrostatically, and particle shifting. Viscosity acts on
+#: v^n before the body force: acting on v^n + g dt, the no-slip walls would shear the g dt
+#: that the projection removes again, a rotational residue that made a tank at rest drift
+#: by 5e-5 m/s per second at dt = 0.01 s (1.7e-8 m/s after 4 s in this order). No
+#: continuity step: the projection needs no rho*, and volumes m/rho* that follow the
+#: velocity feed a position mode growing by 0.28 % per step at dt = 0.01 s (0.03 % without).
+DEFAULT = Scheme(
+    steps=("viscosity", "body_force", "move_intermediate", "pressure_projection",
+           "pressure_correction", "xsph", "move_final", "shifting"),
+    step_params={
+        "move_intermediate": {"velocity": "previous"},
+        "pressure_correction": {"gradient": "corrected"},
+        "shifting": {"u_min_m_s": 0.0, "near_surface": "tangential"},
+    },
+    boundary_params={"tank": {"wall_pressure": "static"}},
+    description="implicit orthogonal pressure projection (compiled CG), corrected gradient, "
+                "static wall pressure, shifting: quiet at rest, robust in splashes")
+
+
+@hookimpl
+def sphframe_register_schemes(registry):
+    registry.add("default", DEFAULT, DEFAULT.description)
+    registry.add("paper", PAPER, PAPER.description)
 
 
 @hookimpl

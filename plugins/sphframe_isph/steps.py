@@ -7,16 +7,15 @@ in the pressure equation, dummy particles get their pressure from their boundary
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 from numba import njit, prange
-from scipy import sparse
-from scipy.sparse.linalg import cg
 
 from sphframe import FLUID, WALL, CaseError, Operator, Param
 from sphframe import operators as sph
+
+from .surface import correction_matrices, free_surface_marks, lattice_shepard
 
 
 def _fluid(p):
@@ -36,7 +35,8 @@ class BodyForce(Operator):
 
     def max_dt(self, p):
         g = float(np.linalg.norm(self.ctx.gravity_m_s2))
-        return 0.25 * math.sqrt(self.ctx.h_m / g) if g > 0 else math.inf
+        c = self.ctx.case["time"]["force"]
+        return c * math.sqrt(self.ctx.h_m / g) if g > 0 else math.inf
 
 
 class Viscosity(Operator):
@@ -78,18 +78,30 @@ class Viscosity(Operator):
 
     def max_dt(self, p):
         nu = self.ctx.rheology.max_viscosity() / self.ctx.rho0_kg_m3
-        return 0.125 * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+        c = self.ctx.case["time"]["viscous"]
+        return c * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
 
 
 class MoveIntermediate(Operator):
-    """r* = r^n + v** dt (after Eq. 12): the positions at which rho* and P are evaluated."""
+    """r* = r^n + v dt (after Eq. 12): the positions at which rho* and P are evaluated.
 
-    reads = ("position_n", "velocity")
+    ``velocity = "intermediate"`` (the paper) moves with v**, which already holds g dt: a fluid
+    at rest is then evaluated g dt^2 lower than it is, against fixed walls (5 % of dx at
+    dt = 0.01 s, dx = 0.02 m), which an implicit step at large dt feels as a slow drift.
+    ``"previous"`` moves with v^n, the same first-order prediction of r^{n+1} that is exact
+    at rest (the default scheme's).
+    """
+
+    params = {"velocity": Param("intermediate", "velocity of the prediction: 'intermediate' "
+                                "(v**, the paper) or 'previous' (v^n)", str,
+                                choices=("intermediate", "previous"))}
+    reads = ("position_n", "velocity", "velocity_n")
     writes = ("position",)
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        sph.axpy(p.position, dt, p.velocity, a, b)
+        v = p.velocity if self.p["velocity"] == "intermediate" else p.velocity_n
+        sph.axpy(p.position, dt, v, a, b)
         return p
 
 
@@ -160,20 +172,6 @@ def _jacobi_update(pressure, diag, off, rho, rho0, dt, surface, i0, i1, clamp, o
         out[i] = max(v, 0.0) if clamp else v
 
 
-@njit(cache=True, parallel=True)
-def _mark_surface(shepard, threshold, i0, i1, flag):
-    for i in prange(i0, i1):
-        flag[i] = 1.0 if shepard[i] < threshold else 0.0
-
-
-def lattice_shepard(kernel, dx: float) -> float:
-    """sum_j dx^dim W(|r_ij|) over a full square/cubic lattice (the interior kernel sum)."""
-    reach = int(math.ceil(kernel.support / dx)) + 1
-    offs = np.array(list(itertools.product(range(-reach, reach + 1), repeat=kernel.dim)), float)
-    r = np.linalg.norm(offs * dx, axis=1)
-    return float(np.sum(kernel.w(r)) * dx ** kernel.dim)
-
-
 class PressureExplicit(Operator):
     """Eq. 17: the pressure Poisson equation div(1/rho* grad P) = (rho0 - rho*)/(rho0 dt^2),
     discretised with Eq. 7 and relaxed by ``sweeps`` Jacobi evaluations per step (the paper: 1),
@@ -205,11 +203,9 @@ class PressureExplicit(Operator):
 
     def setup(self, p):
         n = p.n
-        self.shepard = np.zeros(n)
         self.diag = np.zeros(n)
         self.off = np.zeros(n)
         self.new = np.zeros(n)
-        self.s0 = lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
         self.eta2 = (self.p["eta_over_h"] * self.ctx.h_m) ** 2
         # solved: fluid plus wall particles (dummies are set by their boundary)
         wall_end = p.ranges.get(WALL, (0, p.n_fluid))[1]
@@ -222,8 +218,7 @@ class PressureExplicit(Operator):
         a, b = _fluid(p)
         pairs = nbrs.pairs(p.position)
         flag = p["free_surface"]
-        sph.shepard_sum(pairs, p.mass, p.density, a, b, self.shepard)
-        _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
+        flag[a:b] = free_surface_marks(p, nbrs, self.ctx, self.p["free_surface_threshold"])[a:b]
         n = self.n_solved
         consistent = self.p["laplacian"] == "consistent"
         if consistent:  # positions do not change between sweeps: one matrix per step
@@ -241,108 +236,6 @@ class PressureExplicit(Operator):
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
             self.ctx.boundaries.update_pressure(p, nbrs, dt)
-        return p
-
-
-class PressureProjection(Operator):
-    """Orthogonal pressure projection (not in the paper; see docs/method.md): the pressure that
-    makes the corrected velocity as small as possible in the mass-weighted norm,
-
-        P = argmin sum_i m_i |v**_i - dt (1/rho grad P)_i|^2,
-
-    with the corrected pressure gradient of ``pressure_correction`` (``gradient = "corrected"``,
-    the same ``max_correction_gain``), P = 0 on free-surface particles and boundary pressures
-    from their boundaries' affine maps (tank: ``wall_pressure = "static"``). This is the
-    discrete Helmholtz projection: it removes exactly the part of v** that is a pressure
-    gradient (at rest all of g dt), cannot add kinetic energy, and its step map about rest has
-    no growing mode (tests/test_step_stability.py). The normal equations are solved by
-    conjugate gradients from the previous step's pressure. Costs far more than
-    ``pressure_explicit``: for the still tank, not yet for violent flows.
-    """
-
-    params = {
-        "free_surface_threshold": Param(0.95, "kernel sum / interior value below which a fluid "
-                                             "particle is on the free surface (P = 0)", gt=0.0,
-                                        le=1.0),
-        "max_correction_gain": Param(3.0, "as pressure_correction's (the two must agree)",
-                                     gt=1.0),
-        "rtol": Param(1e-10, "relative residual at which conjugate gradients stop", gt=0.0,
-                      le=0.1),
-        "max_iterations": Param(5000, "conjugate-gradient iterations at most", int, ge=1),
-    }
-    reads = ("position", "density", "mass", "pressure", "velocity")
-    writes = ("pressure", "free_surface")
-    declares = {"free_surface": 1}
-
-    def __init__(self, *, params, ctx):
-        super().__init__(params=params, ctx=ctx)
-        # the projection is orthogonal only for the gradient that pressure_correction applies
-        pc = ctx.case.get("steps", {}).get("pressure_correction")
-        if pc is None or pc.get("gradient") != "corrected":
-            raise CaseError(ctx.source, "steps.pressure_correction.gradient",
-                            f"value {None if pc is None else pc.get('gradient')!r}: the "
-                            "pressure_projection step needs pressure_correction with "
-                            "gradient = 'corrected'")
-        if pc.get("max_correction_gain") != params["max_correction_gain"]:
-            raise CaseError(ctx.source, "steps.pressure_projection.max_correction_gain",
-                            f"value {params['max_correction_gain']}: must equal "
-                            f"steps.pressure_correction.max_correction_gain "
-                            f"({pc.get('max_correction_gain')})")
-
-    def setup(self, p):
-        n = p.n
-        self.shepard = np.zeros(n)
-        self.corr = np.zeros((n, p.dim, p.dim))
-        self.s0 = lattice_shepard(self.ctx.kernel, self.ctx.dx_m)
-        for b in self.ctx.boundaries.items:
-            if not b.has_pressure_map():
-                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
-                                "the pressure_projection step needs boundaries whose pressure "
-                                "is an affine map of the fluid pressure (a tank: "
-                                "wall_pressure = 'static')")
-
-    def __call__(self, p, nbrs, dt):
-        a, b = _fluid(p)
-        nf, n, dim = p.n_fluid, p.n, p.dim
-        pairs = nbrs.pairs(p.position)
-        flag = p["free_surface"]
-        sph.shepard_sum(pairs, p.mass, p.density, a, b, self.shepard)
-        _mark_surface(self.shepard, self.p["free_surface_threshold"] * self.s0, a, b, flag)
-        sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, 0, n, self.corr)
-        sph.limit_correction(self.corr, self.p["max_correction_gain"], a, b)
-        start = np.zeros(nf + 1, dtype=np.int64)
-        np.cumsum(2 * dim * pairs[0][:nf], out=start[1:])
-        rows = np.empty(start[-1], dtype=np.int64)
-        cols = np.empty(start[-1], dtype=np.int64)
-        vals = np.empty(start[-1])
-        sph.gradient_corrected_triplets(pairs, p.mass, p.density, self.corr, a, b, start, rows,
-                                        cols, vals)
-        grad = sparse.csr_matrix((vals, (rows, cols)), shape=(nf * dim, n))
-        # all pressures as fluid pressures: P = E P_fluid + e
-        er, ec, ew = [np.arange(nf)], [np.arange(nf)], [np.ones(nf)]
-        e = np.zeros(n)
-        for boundary, pmap in self.ctx.boundaries.pressure_maps(p, nbrs):
-            if pmap is None:
-                raise CaseError(self.ctx.source, f"boundaries.{boundary.name}",
-                                "gives no pressure map now (pressure_projection needs one)")
-            er.append(pmap.rows)
-            ec.append(pmap.cols)
-            ew.append(pmap.weights)
-            e[pmap.offset_rows] = pmap.offset
-        expand = sparse.csr_matrix((np.concatenate(ew), (np.concatenate(er), np.concatenate(ec))),
-                                   shape=(n, nf))
-        g_fluid = (grad @ expand).tocsc()
-        unknown = np.flatnonzero((flag[:nf] < 0.5) & (np.diff(g_fluid.indptr) > 0))
-        g_u = g_fluid[:, unknown]
-        weight = np.repeat(p.mass[:nf], dim)
-        target = p.velocity[:nf].ravel() / dt - grad @ e
-        normal = (g_u.T @ sparse.diags(weight) @ g_u).tocsr()
-        rhs = g_u.T @ (weight * target)
-        sol, _ = cg(normal, rhs, x0=p.pressure[unknown], rtol=self.p["rtol"], atol=0.0,
-                    maxiter=self.p["max_iterations"])
-        p.pressure[:nf] = 0.0
-        p.pressure[unknown] = sol
-        p.pressure[nf:] = expand[nf:] @ p.pressure[:nf] + e[nf:]
         return p
 
 
@@ -377,16 +270,13 @@ class PressureCorrection(Operator):
 
     def setup(self, p):
         self.acc = np.zeros((p.n, p.dim))
-        if self.p["gradient"] == "corrected":
-            self.corr = np.zeros((p.n, p.dim, p.dim))
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
         pairs = nbrs.pairs(p.position)
         if self.p["gradient"] == "corrected":
-            sph.gradient_correction_matrix(pairs, p.mass, p.density, a, b, 0, p.n, self.corr)
-            sph.limit_correction(self.corr, self.p["max_correction_gain"], a, b)
-            sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, a, b, 0, p.n,
+            corr = correction_matrices(p, nbrs, self.p["max_correction_gain"])
+            sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, corr, a, b, 0, p.n,
                                    self.acc)
             _scale_by_inverse(self.acc, p.density, a, b)
         else:

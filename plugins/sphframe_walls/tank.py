@@ -72,6 +72,50 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
         pressure[w] = num / den if den > 0.0 else 0.0
 
 
+@njit(cache=True)
+def _static_map(pairs, rho, own, n_fluid, g, start, rows, cols, weights, offset):
+    """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays;
+    returns the number of entries, or -1 if ``rows`` is too short."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    m = 0
+    for k in range(own.shape[0]):
+        start[k] = m
+        w = own[k]
+        total = 0.0
+        for n in range(count[w]):
+            if index[w, n] < n_fluid:
+                total += wk[w, n]
+        off = 0.0
+        for n in range(count[w]):
+            f = index[w, n]
+            if f >= n_fluid:
+                continue
+            if m >= rows.shape[0]:
+                return -1
+            weight = wk[w, n] / total
+            rows[m] = w
+            cols[m] = f
+            weights[m] = weight
+            rg = 0.0
+            for d in range(dim):
+                rg += rij[w, n, d] * g[d]
+            off += weight * rho[f] * rg
+            m += 1
+        offset[k] = off
+    start[own.shape[0]] = m
+    return m
+
+
+@njit(cache=True)
+def _apply_map(pressure, rows, cols, weights, offset_rows, offset):
+    """P[offset_rows] = offset, then P[rows] += weights P[cols] (cols are fluid particles)."""
+    for k in range(offset_rows.shape[0]):
+        pressure[offset_rows[k]] = offset[k]
+    for k in range(rows.shape[0]):
+        pressure[rows[k]] += weights[k] * pressure[cols[k]]
+
+
 @njit(cache=True, parallel=True)
 def _push_back(pos, vel, n_fluid, lo, hi, closed_top, gap):
     """Fluid particles found beyond a wall surface are put back ``gap`` inside it and lose
@@ -161,6 +205,8 @@ class Tank(Boundary):
                             f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
                             f" needs >= {need}")
         self._points = None
+        self._own = None
+        self._map_w = None
         self.corrections = 0
         self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
 
@@ -223,8 +269,7 @@ class Tank(Boundary):
     def update_pressure(self, particles, nbrs, dt):
         if self.p["wall_pressure"] == "static":  # one formula: the map the solvers use
             m = self.pressure_map(particles, nbrs)
-            particles.pressure[m.offset_rows] = m.offset
-            np.add.at(particles.pressure, m.rows, m.weights * particles.pressure[m.cols])
+            _apply_map(particles.pressure, m.rows, m.cols, m.weights, m.offset_rows, m.offset)
             return
         if self.p["wall_pressure"] == "extrapolated":
             pairs = nbrs.pairs(particles.position)
@@ -250,24 +295,30 @@ class Tank(Boundary):
         """With ``wall_pressure = "static"``: the weights W_wf / sum_f W_wf of each boundary
         particle w on its fluid neighbours f, and the offset sum_f W_wf rho_f g . (r_w - r_f) /
         sum_f W_wf [Pa]; None otherwise (the other wall pressures depend on the velocity or are
-        solved)."""
+        solved). Computed in place in arrays kept between steps (views of them are returned)."""
         if self.p["wall_pressure"] != "static":
             return None
-        count, index, rij, fk, wk, w0 = nbrs.pairs(particles.position)
-        own = np.concatenate([self.walls, self.dummies])
-        slots = np.arange(index.shape[1])[None, :] < count[own][:, None]
-        rows = np.repeat(own, count[own])
-        cols = index[own][slots]
-        w = wk[own][slots]
-        fluid = cols < self.n_fluid
-        rows, cols, w, r = rows[fluid], cols[fluid], w[fluid], rij[own][slots][fluid]
-        total = np.bincount(rows, weights=w, minlength=particles.n)
-        weights = w / total[rows]
-        g = np.asarray(self.ctx.gravity_m_s2, float)
-        offset = np.bincount(rows, weights=weights * particles.density[cols] * (r @ g),
-                             minlength=particles.n)
-        return PressureMap(rows=rows, cols=cols, weights=weights, offset_rows=own,
-                           offset=offset[own])
+        pairs = nbrs.pairs(particles.position)
+        if self._own is None:
+            self._own = np.concatenate([self.walls, self.dummies]).astype(np.int64)
+            self._map_offset = np.zeros(len(self._own))
+            self._map_start = np.zeros(len(self._own) + 1, dtype=np.int64)
+            self._g = np.asarray(self.ctx.gravity_m_s2, float)
+        m = -1
+        while m < 0:  # grows (rarely) when the fluid crowds the walls more than ever before
+            if self._map_w is None or m == -2:
+                cap = 2 * (self._map_w.shape[0] if self._map_w is not None
+                           else len(self._own) * pairs[1].shape[1] // 2 + 16)
+                self._map_rows = np.zeros(cap, dtype=np.int64)
+                self._map_cols = np.zeros(cap, dtype=np.int64)
+                self._map_w = np.zeros(cap)
+            m = _static_map(pairs, particles.density, self._own, self.n_fluid,
+                            self._g, self._map_start, self._map_rows, self._map_cols,
+                            self._map_w, self._map_offset)
+            m = -2 if m < 0 else m
+        return PressureMap(rows=self._map_rows[:m], cols=self._map_cols[:m],
+                           weights=self._map_w[:m], offset_rows=self._own,
+                           offset=self._map_offset)
 
     def enforce(self, particles):
         if not self.p["safeguard"]:

@@ -1,0 +1,291 @@
+"""The implicit pressure step: an orthogonal (least-squares) projection solved in compiled code.
+
+The pressure P minimises the kinetic energy left after the correction,
+
+    P = argmin_P  sum_i m_i |v**_i - dt G_i(P)|^2 ,
+
+where ``G_i(P) = (1/rho_i) L_i sum_j V_j (P_j - P_i) grad_i W_ij`` is the corrected gradient
+that ``pressure_correction`` then applies, ``P = 0`` on free-surface particles and the boundary
+pressures are affine maps of the fluid pressure (``Boundary.pressure_map``). Its optimality
+condition ``B^T M (v**/dt - B P - g_e) = 0`` is the discrete pressure Poisson equation with the
+divergence that is the exact adjoint of the gradient: the projection removes precisely the part
+of v** that is a discrete pressure gradient, so it can never add kinetic energy, and the step
+map about rest has no growing mode.
+
+``B`` (the gradient as a sparse matrix over the fluid pressures, boundary maps folded in) is
+assembled every step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the
+normal equations are solved by Jacobi-preconditioned conjugate gradients
+(:func:`sphframe.linalg.solve_normal`), warm-started from the last pressure.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from sphframe import CaseError, Operator, Param, StepFailed
+from sphframe.linalg import BlockRows, NormalSolver, block_matvec, block_rmatvec
+
+from .surface import correction_matrices, free_surface_marks
+
+
+@njit(cache=True)
+def _map_csr(n, rows, cols, weights, offset_rows, offset, ptr, mcols, mw, moff, cursor):
+    """Add one boundary's pressure map to the per-particle map (ptr must hold its counts)."""
+    for k in range(offset_rows.shape[0]):
+        moff[offset_rows[k]] = offset[k]
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        s = cursor[r]
+        mcols[s] = cols[k]
+        mw[s] = weights[k]
+        cursor[r] = s + 1
+
+
+@njit(cache=True)
+def _map_prefix(ptr, cursor):
+    for r in range(ptr.shape[0] - 1):
+        ptr[r + 1] += ptr[r]
+    for r in range(ptr.shape[0] - 1):
+        cursor[r] = ptr[r]
+
+
+@njit(cache=True)
+def _map_count(rows, ptr):
+    for k in range(rows.shape[0]):
+        ptr[rows[k] + 1] += 1
+
+
+@njit(cache=True, parallel=True)
+def _row_sizes(pairs, nf, map_ptr, indptr):
+    """Entries of each fluid row of B: the self term, each fluid neighbour, and each fluid
+    pressure a boundary neighbour's map reads."""
+    count, index, rij, fk, wk, w0 = pairs
+    for i in prange(nf):
+        s = 1
+        for n in range(count[i]):
+            j = index[i, n]
+            s += 1 if j < nf else map_ptr[j + 1] - map_ptr[j]
+        indptr[i + 1] = s
+
+
+@njit(cache=True)
+def _prefix(indptr):
+    indptr[0] = 0
+    for i in range(indptr.shape[0] - 1):
+        indptr[i + 1] += indptr[i]
+
+
+@njit(cache=True, parallel=True)
+def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, indptr, indices,
+              values, g_offset):
+    """Fill B's rows (see :func:`_row_sizes`) and the gradient of the boundary offsets."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(nf):
+        e0 = indptr[i]
+        e = e0 + 1
+        c00 = corr[i, 0, 0]
+        c01 = corr[i, 0, 1]
+        c10 = corr[i, 1, 0]
+        c11 = corr[i, 1, 1]
+        c02 = corr[i, 0, 2] if dim > 2 else 0.0
+        c12 = corr[i, 1, 2] if dim > 2 else 0.0
+        c20 = corr[i, 2, 0] if dim > 2 else 0.0
+        c21 = corr[i, 2, 1] if dim > 2 else 0.0
+        c22 = corr[i, 2, 2] if dim > 2 else 0.0
+        s0 = s1 = s2 = 0.0
+        o0 = o1 = o2 = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            f = mass[j] / (rho[j] * rho[i]) * fk[i, n]
+            r0 = rij[i, n, 0]
+            r1 = rij[i, n, 1]
+            r2 = rij[i, n, 2] if dim > 2 else 0.0
+            g0 = f * (c00 * r0 + c01 * r1 + c02 * r2)
+            g1 = f * (c10 * r0 + c11 * r1 + c12 * r2)
+            g2 = f * (c20 * r0 + c21 * r1 + c22 * r2)
+            s0 -= g0
+            s1 -= g1
+            s2 -= g2
+            if j < nf:
+                indices[e] = j
+                values[e, 0] = g0
+                values[e, 1] = g1
+                if dim > 2:
+                    values[e, 2] = g2
+                e += 1
+            else:
+                for k in range(map_ptr[j], map_ptr[j + 1]):
+                    w = map_w[k]
+                    indices[e] = map_cols[k]
+                    values[e, 0] = g0 * w
+                    values[e, 1] = g1 * w
+                    if dim > 2:
+                        values[e, 2] = g2 * w
+                    e += 1
+                o = map_off[j]
+                o0 += g0 * o
+                o1 += g1 * o
+                o2 += g2 * o
+        indices[e0] = i
+        values[e0, 0] = s0
+        values[e0, 1] = s1
+        if dim > 2:
+            values[e0, 2] = s2
+        g_offset[i, 0] = o0
+        g_offset[i, 1] = o1
+        if dim > 2:
+            g_offset[i, 2] = o2
+
+
+@njit(cache=True, parallel=True)
+def _target(vel, g_offset, inv_dt, nf, out):
+    """v** / dt - G(offsets): what B P must match [Pa m^2/kg / m = m/s^2]."""
+    for i in prange(nf):
+        for k in range(vel.shape[1]):
+            out[i, k] = vel[i, k] * inv_dt - g_offset[i, k]
+
+
+@njit(cache=True, parallel=True)
+def _unknowns(surface, count, min_neighbours, nf, mask):
+    for i in prange(nf):
+        mask[i] = 0 if (surface[i] > 0.5 or count[i] < min_neighbours) else 1
+
+
+@njit(cache=True)
+def _store_pressure(x, mask, nf, n, map_ptr, map_cols, map_w, map_off, pressure):
+    for i in range(nf):
+        pressure[i] = x[i] if mask[i] else 0.0
+    for j in range(nf, n):
+        s = map_off[j]
+        for k in range(map_ptr[j], map_ptr[j + 1]):
+            s += map_w[k] * pressure[map_cols[k]]
+        pressure[j] = s
+
+
+class PressureProjection(Operator):
+    """Implicit pressure (not in the paper; the default scheme's): the orthogonal projection
+    P = argmin sum_i m_i |v**_i - dt (1/rho grad P)_i|^2 with the corrected gradient of
+    ``pressure_correction``, P = 0 on free-surface particles and boundary pressures from their
+    boundaries' affine maps (tank: ``wall_pressure = "static"``). Solved each step in compiled
+    code by Jacobi-preconditioned conjugate gradients on the normal equations, warm-started from
+    the last pressure, to the relative residual ``rtol``; a solve that does not reach it within
+    ``max_iterations`` stops the run. See docs/method.md."""
+
+    params = {
+        "free_surface_threshold": Param(0.95, "kernel sum / interior value below which a fluid "
+                                             "particle is on the free surface (P = 0)", gt=0.0,
+                                        le=1.0),
+        "min_neighbours": Param(6, "a fluid particle with fewer neighbours (a splash droplet) "
+                                   "is treated as free surface: P = 0, it moves ballistically",
+                                int, ge=0),
+        "max_correction_gain": Param(3.0, "as pressure_correction's (the two must agree)",
+                                     gt=1.0),
+        "rtol": Param(1e-6, "relative residual |c - A P| / |c| of the normal equations at "
+                            "which conjugate gradients stop", gt=0.0, le=0.1),
+        "max_iterations": Param(2000, "conjugate-gradient iterations at most; more stops the "
+                                      "run", int, ge=1),
+    }
+    reads = ("position", "density", "mass", "pressure", "velocity")
+    writes = ("pressure", "free_surface")
+    declares = {"free_surface": 1}
+    report_keys = ("iterations", "residual")
+
+    def __init__(self, *, params, ctx):
+        super().__init__(params=params, ctx=ctx)
+        # the projection is orthogonal only for the gradient that pressure_correction applies
+        pc = ctx.case.get("steps", {}).get("pressure_correction")
+        if pc is None or pc.get("gradient") != "corrected":
+            raise CaseError(ctx.source, "steps.pressure_correction.gradient",
+                            f"value {None if pc is None else pc.get('gradient')!r}: the "
+                            "pressure_projection step needs pressure_correction with "
+                            "gradient = 'corrected'")
+        if pc.get("max_correction_gain") != params["max_correction_gain"]:
+            raise CaseError(ctx.source, "steps.pressure_projection.max_correction_gain",
+                            f"value {params['max_correction_gain']}: must equal "
+                            f"steps.pressure_correction.max_correction_gain "
+                            f"({pc.get('max_correction_gain')})")
+        self._last = (0, 0.0)
+
+    def setup(self, p):
+        for b in self.ctx.boundaries.items:
+            if not b.has_pressure_map():
+                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
+                                "the pressure_projection step needs boundaries whose pressure "
+                                "is an affine map of the fluid pressure (a tank: "
+                                "wall_pressure = 'static')")
+        nf, n, dim = p.n_fluid, p.n, p.dim
+        self.B = BlockRows(nf, nf, dim, nf * 24)
+        self.solver = NormalSolver(nf, nf, dim)
+        self.mask = np.zeros(nf, dtype=np.int8)
+        self.x = np.zeros(nf)
+        self.c = np.zeros(nf)
+        self.target = np.zeros((nf, dim))
+        self.g_offset = np.zeros((nf, dim))
+        self.map_ptr = np.zeros(n + 1, dtype=np.int64)
+        self.map_off = np.zeros(n)
+        self.map_cursor = np.zeros(n, dtype=np.int64)
+        self.map_cols = np.zeros(16, dtype=np.int64)
+        self.map_w = np.zeros(16)
+
+    def _boundary_map(self, p, nbrs):
+        """All boundary pressure maps as one per-particle CSR map (rows: particles)."""
+        maps = []
+        for boundary, pmap in self.ctx.boundaries.pressure_maps(p, nbrs):
+            if pmap is None:
+                raise CaseError(self.ctx.source, f"boundaries.{boundary.name}",
+                                "gives no pressure map now (pressure_projection needs one)")
+            maps.append(pmap)
+        self.map_ptr[:] = 0
+        self.map_off[:] = 0.0
+        for m in maps:
+            _map_count(m.rows, self.map_ptr)
+        _map_prefix(self.map_ptr, self.map_cursor)
+        nnz = int(self.map_ptr[-1])
+        if nnz > self.map_cols.shape[0]:
+            self.map_cols = np.zeros(nnz * 5 // 4 + 16, dtype=np.int64)
+            self.map_w = np.zeros(nnz * 5 // 4 + 16)
+        for m in maps:
+            _map_csr(p.n, m.rows, m.cols, m.weights, m.offset_rows, m.offset, self.map_ptr,
+                     self.map_cols, self.map_w, self.map_off, self.map_cursor)
+
+    def __call__(self, p, nbrs, dt):
+        nf, n = p.n_fluid, p.n
+        pairs = nbrs.pairs(p.position)
+        surface = free_surface_marks(p, nbrs, self.ctx, self.p["free_surface_threshold"])
+        corr = correction_matrices(p, nbrs, self.p["max_correction_gain"])
+        p["free_surface"][:nf] = surface[:nf]
+        self._boundary_map(p, nbrs)
+        B = self.B
+        _row_sizes(pairs, nf, self.map_ptr, B.indptr)
+        _prefix(B.indptr)
+        B.reserve(int(B.indptr[-1]))
+        _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
+                  self.map_off, B.indptr, B.indices, B.values, self.g_offset)
+        B.transpose()
+        _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
+        _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
+        weight = p.mass[:nf]
+        block_rmatvec(B.t_indptr, B.t_rows, B.t_values, weight, self.target, self.mask, self.c)
+        self.x[:] = p.pressure[:nf]
+        it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
+                                    self.p["max_iterations"])
+        self._last = (it, res)
+        if not res <= self.p["rtol"]:
+            raise StepFailed(f"pressure_projection did not converge: relative residual "
+                             f"{res:.3e} after {it} iterations (rtol {self.p['rtol']:g}, "
+                             f"max_iterations {self.p['max_iterations']})")
+        _store_pressure(self.x, self.mask, nf, n, self.map_ptr, self.map_cols, self.map_w,
+                        self.map_off, p.pressure)
+        return p
+
+    def report(self):
+        return self._last
+
+    def kinetic_residual(self, p):
+        """Diagnostics for tests: (B P, target) after the last call, both (nf, dim)."""
+        out = np.zeros_like(self.target)
+        block_matvec(self.B.indptr, self.B.indices, self.B.values, self.x * self.mask, out)
+        return out, self.target
+

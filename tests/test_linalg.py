@@ -1,0 +1,112 @@
+"""The compiled sparse solver: block-row matrices, their transpose, and conjugate gradients on
+the weighted normal equations, checked against dense numpy least squares."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphframe.linalg import BlockRows, NormalSolver, block_matvec, block_rmatvec
+
+
+def random_block_rows(rng, nr, nc, dim, per_row=5, empty_cols=()):
+    """A random B with ``per_row`` entries per row block, none in ``empty_cols``; also dense."""
+    B = BlockRows(nr, nc, dim, capacity=4)
+    allowed = np.array([c for c in range(nc) if c not in set(empty_cols)])
+    B.reserve(nr * per_row)
+    dense = np.zeros((nr * dim, nc))
+    e = 0
+    for r in range(nr):
+        B.indptr[r] = e
+        for c in rng.choice(allowed, per_row, replace=True):  # repeated columns add up
+            v = rng.normal(size=dim)
+            B.indices[e], B.values[e] = c, v
+            dense[r * dim:(r + 1) * dim, c] += v
+            e += 1
+    B.indptr[nr] = e
+    B.transpose()
+    return B, dense
+
+
+def test_reserve_grows_and_keeps_room():
+    B = BlockRows(3, 3, 2, capacity=2)
+    B.reserve(100)
+    assert B.capacity >= 100 and B.t_values.shape == (B.capacity, 2)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_matvec_and_weighted_transpose_match_dense(dim):
+    rng = np.random.default_rng(1)
+    B, dense = random_block_rows(rng, 40, 30, dim)
+    x = rng.normal(size=30)
+    y = np.zeros((40, dim))
+    block_matvec(B.indptr, B.indices, B.values, x, y)
+    assert np.allclose(y.ravel(), dense @ x, rtol=1e-13, atol=1e-13)
+    w = rng.uniform(0.5, 2.0, 40)
+    out = np.zeros(30)
+    mask = np.ones(30, dtype=np.int8)
+    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, y, mask, out)
+    assert np.allclose(out, dense.T @ (np.repeat(w, dim) * y.ravel()), rtol=1e-12)
+    # columns stay sorted by row in the transpose (a fixed summation order)
+    for c in range(30):
+        rows = B.t_rows[B.t_indptr[c]:B.t_indptr[c + 1]]
+        assert np.all(np.diff(rows) >= 0)
+
+
+def test_normal_equations_solved_to_the_least_squares_solution():
+    rng = np.random.default_rng(2)
+    nr, nc, dim = 60, 40, 2
+    B, dense = random_block_rows(rng, nr, nc, dim, per_row=6)
+    w = rng.uniform(0.5, 2.0, nr)
+    t = rng.normal(size=(nr, dim))
+    mask = np.ones(nc, dtype=np.int8)
+    frozen = [3, 17]
+    mask[frozen] = 0
+    c = np.zeros(nc)
+    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, t, mask, c)
+    x = rng.normal(size=nc)  # a poor initial guess, with values on the frozen columns
+    it, res = NormalSolver(nr, nc, dim).solve(B, w, c, x, mask, 1e-12, 500)
+    assert res <= 1e-12 and 0 < it < 500
+    keep = np.flatnonzero(mask)
+    sw = np.sqrt(np.repeat(w, dim))
+    ref, *_ = np.linalg.lstsq(sw[:, None] * dense[:, keep], sw * t.ravel(), rcond=None)
+    assert np.allclose(x[keep], ref, rtol=1e-8, atol=1e-10)
+    assert np.all(x[frozen] == 0.0)
+
+
+def test_column_without_entries_is_frozen_not_singular():
+    # an isolated particle's pressure appears in no gradient: its column is empty, and the
+    # solver fixes it at zero instead of dividing by a zero diagonal
+    rng = np.random.default_rng(4)
+    nr, nc, dim = 30, 20, 2
+    B, dense = random_block_rows(rng, nr, nc, dim, empty_cols=(5,))
+    w = np.ones(nr)
+    t = rng.normal(size=(nr, dim))
+    mask = np.ones(nc, dtype=np.int8)
+    c = np.zeros(nc)
+    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, t, mask, c)
+    x = np.full(nc, 7.0)
+    it, res = NormalSolver(nr, nc, dim).solve(B, w, c, x, mask, 1e-10, 500)
+    assert res <= 1e-10 and np.all(np.isfinite(x))
+    assert mask[5] == 0 and x[5] == 0.0
+
+
+def test_zero_right_hand_side_returns_zero_at_once():
+    rng = np.random.default_rng(5)
+    B, _ = random_block_rows(rng, 10, 8, 2)
+    x = np.ones(8)
+    it, res = NormalSolver(10, 8, 2).solve(B, np.ones(10), np.zeros(8), x,
+                                           np.ones(8, dtype=np.int8), 1e-8, 10)
+    assert (it, res) == (0, 0.0) and np.all(x == 0.0)
+
+
+def test_iteration_cap_reports_the_residual_reached():
+    rng = np.random.default_rng(6)
+    nr, nc, dim = 80, 60, 2
+    B, _ = random_block_rows(rng, nr, nc, dim, per_row=8)
+    w = np.ones(nr)
+    mask = np.ones(nc, dtype=np.int8)
+    c = np.zeros(nc)
+    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, rng.normal(size=(nr, dim)), mask, c)
+    it, res = NormalSolver(nr, nc, dim).solve(B, w, c, np.zeros(nc), mask, 1e-14, 3)
+    assert it == 3 and 1e-14 < res < 1.0
