@@ -1,34 +1,48 @@
 #!/usr/bin/env bash
-# Side by side, same machine, same run: sphframe and SPlisHSPlasH (DFSPH, PyPI wheel) on the
-# paper's dam break (1.2 m x 0.6 m column in a 3.22 m tank, spacing 0.01 m, 7 200 fluid
-# particles) to t = 1.6 s on 2 threads. Installs the peer into .peer-splish/ (not committed).
-#   bash bench/bench_peers.sh
+# Side by side, same machine, same run: sphframe (default scheme, and the paper's scheme) and
+# SPlisHSPlasH 2.19 DFSPH (PyPI wheel) on the paper's dam break (1.2 m x 0.6 m column in a
+# 3.22 m tank) to t = 1.5 s on 2 threads, at spacing DX (default 0.01 m; DFSPH's particle
+# radius is DX/2). Wall clock includes set-up; CPU steal is printed for each run. Installs the
+# peer into .peer-splish/ (not committed).
+#   bash bench/bench_peers.sh [DX]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+DX=${1:-0.01}
 PEER=$(realpath -m "${PEER_VENV:-.peer-splish}")
 [ -x "$PEER/bin/splash" ] || { python3 -m venv "$PEER"; "$PEER/bin/pip" install -q pysplishsplash==2.19.0; }
 scene=$(mktemp --suffix=.json)
-sed "s#__UNITBOX__#$PEER/bin/data/models/UnitBox.obj#" bench/peers/splishsplash_dam_break_2d.json > "$scene"
+R=$(python3 -c "print($DX / 2)")
+sed -e "s#__UNITBOX__#$PEER/bin/data/models/UnitBox.obj#" \
+    -e "s#\"particleRadius\": 0.005#\"particleRadius\": $R#" \
+    -e "s#\"stopAt\": 1.6#\"stopAt\": 1.5#" bench/peers/splishsplash_dam_break_2d.json > "$scene"
 out=$(mktemp -d)
 export OMP_NUM_THREADS=2
 # CPU steal during each run (the host is shared; a run with steal is not comparable)
 steal() { awk '/^cpu /{print $9, $2+$3+$4+$5+$6+$7+$8+$9}' /proc/stat; }
 report_steal() { read -r s1 t1 < <(steal); echo "CPU steal during the run: $(( 100 * (s1 - $1) / (t1 - $2 + 1) )) %"; }
-echo "== sphframe, dt = 4e-4 s"
+echo "== sphframe, default scheme (adaptive dt), dx = $DX m"
 read -r s0 t0 < <(steal)
-/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx 0.01 --dt 4e-4 --threads 2 \
-    --out "$out/sph4" --set 'output.writers=[]' --set output.progress=false
+/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx "$DX" --tf 1.5 --threads 2 \
+    --out "$out/default" --set 'output.writers=[]' --set output.progress=false
 report_steal "$s0" "$t0"
-echo "== sphframe, dt = 2e-4 s"
+echo "== sphframe, the paper's scheme, dt = 4e-4 s, dx = $DX m"
 read -r s0 t0 < <(steal)
-/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx 0.01 --dt 2e-4 --threads 2 \
-    --out "$out/sph2" --set 'output.writers=[]' --set output.progress=false
+/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break_paper --dx "$DX" --tf 1.5 --threads 2 \
+    --out "$out/paper" --set 'output.writers=[]' --set output.progress=false
 report_steal "$s0" "$t0"
-echo "== SPlisHSPlasH 2.19 DFSPH"
+echo "== SPlisHSPlasH 2.19 DFSPH, particle radius $R m"
 # its wheel's GL library crashes on import otherwise (../shared/spec/peers.md)
 read -r s0 t0 < <(steal)
 LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 /usr/bin/time -f "wall %e s, peak RSS %M kB" \
     "$PEER/bin/splash" --no-gui --no-cache --output-dir "$out/splash" "$scene" 2>&1 \
-    | grep -E "Number of particles|Time step size|DFSPH - iterations:|wall|SimStep|Time:" || true
+    | grep -E "Number of particles|Time step size|DFSPH - iterations:|wall|SimStep|Time:" | tail -8 || true
 report_steal "$s0" "$t0"
-python -c "import json,sys; [print(k, json.load(open(f'$out/{k}/summary.json'))['steps'], 'steps', round(json.load(open(f'$out/{k}/summary.json'))['stepping_s'],1), 's stepping') for k in ('sph4','sph2')]"
+python3 - "$out" <<'PY'
+import json, sys
+for k in ("default", "paper"):
+    s = json.load(open(f"{sys.argv[1]}/{k}/summary.json"))
+    it = s["solver"].get("pressure_projection.iterations", {})
+    print(f"sphframe {k}: {s['particles']} particles, {s['steps']} steps, stepping {s['stepping_s']:.1f} s, "
+          f"set-up {s['setup_s']:.1f} s, first step {s['first_step_s']:.2f} s"
+          + (f", CG iterations mean {it['mean']:.0f} max {it['max']:.0f}" if it else ""))
+PY

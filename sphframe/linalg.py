@@ -123,8 +123,10 @@ def block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, out):
 
 
 @njit(cache=True, parallel=True)
-def _normal_diagonal(t_indptr, t_values, t_rows, weight, mask, diag):
-    """Jacobi preconditioner: the diagonal of B^T W B; columns without entries are frozen."""
+def _normal_diagonal(t_indptr, t_values, t_rows, weight, u_indptr, u_values, u_rows, u_weight,
+                     mask, diag):
+    """Jacobi preconditioner: the diagonal of B^T W B + D^T W2 D; columns without entries in
+    B are frozen."""
     nc = t_indptr.shape[0] - 1
     dim = t_values.shape[1]
     for c in prange(nc):
@@ -135,10 +137,26 @@ def _normal_diagonal(t_indptr, t_values, t_rows, weight, mask, diag):
                 v2 += t_values[e, k] * t_values[e, k]
             s += weight[t_rows[e]] * v2
         if s > 0.0 and mask[c] != 0:
+            if c < u_indptr.shape[0] - 1:
+                for e in range(u_indptr[c], u_indptr[c + 1]):
+                    s += u_weight[u_rows[e]] * u_values[e, 0] * u_values[e, 0]
             diag[c] = 1.0 / s
         else:
             diag[c] = 0.0
             mask[c] = 0
+
+
+@njit(cache=True)
+def _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx, u_val,
+           u_tptr, u_trows, u_tval, u_weight, mask, x, y, yu, out, tmp):
+    """out = B^T W B x + D^T W2 D x (D may have no rows)."""
+    block_matvec(indptr, indices, values, x, y)
+    block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, out)
+    if u_ptr.shape[0] > 1:
+        block_matvec(u_ptr, u_idx, u_val, x, yu)
+        block_rmatvec(u_tptr, u_trows, u_tval, u_weight, yu, mask, tmp)
+        for i in range(out.shape[0]):
+            out[i] += tmp[i]
 
 
 @njit(cache=True, parallel=True)
@@ -182,17 +200,19 @@ def _freeze(x, mask):
 
 
 @njit(cache=True)
-def _pcg_normal(indptr, indices, values, t_indptr, t_rows, t_values, weight, c, x, mask,
-                rtol, max_iter, dinv, r, z, p, q, y):
-    _normal_diagonal(t_indptr, t_values, t_rows, weight, mask, dinv)
+def _pcg_normal(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx,
+                u_val, u_tptr, u_trows, u_tval, u_weight, c, x, mask, rtol, max_iter, dinv, r, z,
+                p, q, y, yu, tmp):
+    _normal_diagonal(t_indptr, t_values, t_rows, weight, u_tptr, u_tval, u_trows, u_weight,
+                     mask, dinv)
     _freeze(x, mask)
     _freeze(c, mask)
     cnorm = math.sqrt(_dot(c, c))
     if cnorm == 0.0:
         x[:] = 0.0
         return 0, 0.0
-    block_matvec(indptr, indices, values, x, y)
-    block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, q)
+    _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx, u_val,
+           u_tptr, u_trows, u_tval, u_weight, mask, x, y, yu, q, tmp)
     rr = 0.0
     for i in range(r.shape[0]):
         r[i] = c[i] - q[i]
@@ -205,8 +225,8 @@ def _pcg_normal(indptr, indices, values, t_indptr, t_rows, t_values, weight, c, 
     it = 0
     while it < max_iter:
         it += 1
-        block_matvec(indptr, indices, values, p, y)
-        block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, q)
+        _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx,
+               u_val, u_tptr, u_trows, u_tval, u_weight, mask, p, y, yu, q, tmp)
         pq = _dot(p, q)
         if not pq > 0.0:  # p in the null space (or NaN): nothing more to gain
             break
@@ -222,32 +242,43 @@ def _pcg_normal(indptr, indices, values, t_indptr, t_rows, t_values, weight, c, 
 
 
 class NormalSolver:
-    """Work arrays for :func:`solve_normal` on ``nc`` unknowns and ``nr`` row blocks."""
+    """Work arrays for :func:`solve_normal` on ``nc`` unknowns, ``nr`` row blocks of B and
+    ``nu`` scalar rows of the penalty D (0: none)."""
 
-    def __init__(self, nr: int, nc: int, dim: int):
+    def __init__(self, nr: int, nc: int, dim: int, nu: int = 0):
         self.dinv = np.zeros(nc)
         self.r = np.zeros(nc)
         self.z = np.zeros(nc)
         self.p = np.zeros(nc)
         self.q = np.zeros(nc)
+        self.tmp = np.zeros(nc)
         self.y = np.zeros((nr, dim))
+        self.yu = np.zeros((max(nu, 1), 1))
+        self._none = BlockRows(0, nc, 1, 1)
+        self._no_weight = np.zeros(1)
 
-    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int):
-        """Solve ``B^T W B x = c`` in place (see :func:`solve_normal`)."""
-        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self)
+    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
+              D: BlockRows | None = None, d_weight=None):
+        """Solve ``(B^T W B + D^T W2 D) x = c`` in place (see :func:`solve_normal`)."""
+        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self, D, d_weight)
 
 
 def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
-                 work: NormalSolver):
-    """Preconditioned conjugate gradients on ``B^T W B x = c``, from the initial guess ``x``.
+                 work: NormalSolver, D: BlockRows | None = None, d_weight=None):
+    """Preconditioned conjugate gradients on ``(B^T W B + D^T W2 D) x = c``, from ``x``.
 
     ``B`` a :class:`BlockRows` with its transpose filled; ``weight`` (nr,) the row weights W
-    (e.g. particle masses) [any units]; ``c`` (nc,) the right-hand side (modified: zeroed on
+    (e.g. particle masses) [any units]; ``D`` an optional scalar (dim 1) :class:`BlockRows`
+    over the same columns with row weights ``d_weight``, a positive semi-definite penalty
+    (e.g. on grid-scale oscillations); ``c`` (nc,) the right-hand side (modified: zeroed on
     frozen columns); ``mask`` (nc,) int8, 1 for unknowns and 0 for columns fixed at zero (set
-    to 0 here also for columns with no entries). Stops when ``|c - B^T W B x| <= rtol |c|``
+    to 0 here also for columns with no entries in B). Stops when ``|c - A x| <= rtol |c|``
     (relative residual) or after ``max_iter`` iterations. Returns ``(iterations, residual)``;
     the caller decides what a residual above ``rtol`` means.
     """
+    if D is None:
+        D, d_weight = work._none, work._no_weight
     return _pcg_normal(B.indptr, B.indices, B.values, B.t_indptr, B.t_rows, B.t_values,
-                       weight, c, x, mask, float(rtol), int(max_iter), work.dinv, work.r,
-                       work.z, work.p, work.q, work.y)
+                       weight, D.indptr, D.indices, D.values, D.t_indptr, D.t_rows, D.t_values,
+                       d_weight, c, x, mask, float(rtol), int(max_iter), work.dinv, work.r,
+                       work.z, work.p, work.q, work.y, work.yu, work.tmp)

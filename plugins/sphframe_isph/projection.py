@@ -140,6 +140,99 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, ind
 
 
 @njit(cache=True, parallel=True)
+def _smoothing_sizes(pairs, nf, indptr):
+    count, index, rij, fk, wk, w0 = pairs
+    for i in prange(nf):
+        s = 1
+        for n in range(count[i]):
+            s += 1 if index[i, n] < nf else 0
+        indptr[i + 1] = s
+
+
+@njit(cache=True, parallel=True)
+def _smoothing_rows(pairs, mass, rho, nf, indptr, indices, values):
+    """Rows of I - S, S the linear-exact kernel interpolation over fluid neighbours
+    (S_ij = V_j W_ij (a_i + b_i . (r_j - r_i)) with sum_j S_ij = 1 and
+    sum_j S_ij (r_j - r_i) = 0): zero on every linear field, about 2 on a zig-zag. A particle
+    whose moments are singular (a droplet) gets an empty row."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(nf):
+        m0 = mass[i] / rho[i] * w0
+        m10 = m11 = m12 = 0.0
+        q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            if j >= nf:
+                continue
+            vw = mass[j] / rho[j] * wk[i, n]
+            d0 = -rij[i, n, 0]
+            d1 = -rij[i, n, 1]
+            d2 = -rij[i, n, 2] if dim > 2 else 0.0
+            m0 += vw
+            m10 += vw * d0
+            m11 += vw * d1
+            m12 += vw * d2
+            q00 += vw * d0 * d0
+            q01 += vw * d0 * d1
+            q02 += vw * d0 * d2
+            q11 += vw * d1 * d1
+            q12 += vw * d1 * d2
+            q22 += vw * d2 * d2
+        # b = -Q^-1 m1 a, a = 1 / (m0 - m1 . Q^-1 m1)
+        if dim == 2:
+            det = q00 * q11 - q01 * q01
+            ok = det > 1e-12 * (q00 + q11) * (q00 + q11)
+            if ok:
+                u0 = (q11 * m10 - q01 * m11) / det
+                u1 = (q00 * m11 - q01 * m10) / det
+                u2 = 0.0
+        else:
+            c00 = q11 * q22 - q12 * q12
+            c01 = q02 * q12 - q01 * q22
+            c02 = q01 * q12 - q02 * q11
+            det = q00 * c00 + q01 * c01 + q02 * c02
+            tr = q00 + q11 + q22
+            ok = det > 1e-12 * tr * tr * tr
+            if ok:
+                c11 = q00 * q22 - q02 * q02
+                c12 = q01 * q02 - q00 * q12
+                c22 = q00 * q11 - q01 * q01
+                u0 = (c00 * m10 + c01 * m11 + c02 * m12) / det
+                u1 = (c01 * m10 + c11 * m11 + c12 * m12) / det
+                u2 = (c02 * m10 + c12 * m11 + c22 * m12) / det
+        e = indptr[i]
+        den = m0 - (u0 * m10 + u1 * m11 + u2 * m12) if ok else 0.0
+        if not (ok and den > 1e-12 * m0):
+            indptr_end = indptr[i + 1]
+            for k in range(e, indptr_end):
+                indices[k] = i
+                values[k, 0] = 0.0
+            continue
+        a = 1.0 / den
+        b0, b1, b2 = -u0 * a, -u1 * a, -u2 * a
+        indices[e] = i
+        values[e, 0] = 1.0 - mass[i] / rho[i] * w0 * a
+        e += 1
+        for n in range(count[i]):
+            j = index[i, n]
+            if j >= nf:
+                continue
+            d0 = -rij[i, n, 0]
+            d1 = -rij[i, n, 1]
+            d2 = -rij[i, n, 2] if dim > 2 else 0.0
+            indices[e] = j
+            values[e, 0] = -mass[j] / rho[j] * wk[i, n] * (a + b0 * d0 + b1 * d1 + b2 * d2)
+            e += 1
+
+
+@njit(cache=True, parallel=True)
+def _smoothing_weights(mass, rho, scale, nf, out):
+    for i in prange(nf):
+        out[i] = scale * mass[i] / (rho[i] * rho[i])
+
+
+@njit(cache=True, parallel=True)
 def _target(vel, g_offset, inv_dt, nf, out):
     """v** / dt - G(offsets): what B P must match [Pa m^2/kg / m = m/s^2]."""
     for i in prange(nf):
@@ -182,9 +275,14 @@ class PressureProjection(Operator):
                                 int, ge=0),
         "max_correction_gain": Param(3.0, "as pressure_correction's (the two must agree)",
                                      gt=1.0),
-        "rtol": Param(1e-6, "relative residual |c - A P| / |c| of the normal equations at "
+        "smoothing": Param(0.01, "weight beta of the penalty beta m/(rho h)^2 |(I - S) P|^2 on "
+                       "grid-scale pressure oscillations (S: linear-exact interpolation), "
+                       "which the corrected gradient cannot see; zero on linear pressure, so "
+                       "rest stays exact; 0 = the plain projection (far slower to solve)",
+                       ge=0.0),
+        "rtol": Param(1e-4, "relative residual |c - A P| / |c| of the normal equations at "
                             "which conjugate gradients stop", gt=0.0, le=0.1),
-        "max_iterations": Param(2000, "conjugate-gradient iterations at most; more stops the "
+        "max_iterations": Param(5000, "conjugate-gradient iterations at most; more stops the "
                                       "run", int, ge=1),
     }
     reads = ("position", "density", "mass", "pressure", "velocity")
@@ -217,7 +315,9 @@ class PressureProjection(Operator):
                                 "wall_pressure = 'static')")
         nf, n, dim = p.n_fluid, p.n, p.dim
         self.B = BlockRows(nf, nf, dim, nf * 24)
-        self.solver = NormalSolver(nf, nf, dim)
+        self.solver = NormalSolver(nf, nf, dim, nf)
+        self.D = BlockRows(nf, nf, 1, nf * 16)
+        self.d_weight = np.zeros(nf)
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
         self.c = np.zeros(nf)
@@ -268,9 +368,19 @@ class PressureProjection(Operator):
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
         weight = p.mass[:nf]
         block_rmatvec(B.t_indptr, B.t_rows, B.t_values, weight, self.target, self.mask, self.c)
-        self.x[:] = p.pressure[:nf]
+        D = None
+        if self.p["smoothing"] > 0.0:
+            D = self.D
+            _smoothing_sizes(pairs, nf, D.indptr)
+            _prefix(D.indptr)
+            D.reserve(int(D.indptr[-1]))
+            _smoothing_rows(pairs, p.mass, p.density, nf, D.indptr, D.indices, D.values)
+            D.transpose()
+            _smoothing_weights(p.mass, p.density, self.p["smoothing"] / self.ctx.h_m ** 2, nf,
+                               self.d_weight)
+        self.x[:] = p.pressure[:nf]  # warm start (carrying it forward at its rate: 17 % more)
         it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
-                                    self.p["max_iterations"])
+                                    self.p["max_iterations"], D, self.d_weight)
         self._last = (it, res)
         if not res <= self.p["rtol"]:
             raise StepFailed(f"pressure_projection did not converge: relative residual "

@@ -1,0 +1,182 @@
+"""Benchmarks of the default scheme (implicit projection, adaptive dt). Never part of the tests.
+
+    python bench/bench_default.py scaling [--steps 30]    # time and iterations per step vs N
+    python bench/bench_default.py coldstart               # empty numba cache -> first step
+    python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
+    python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
+
+Each measurement runs in its own process. ``scaling`` runs the first ``--steps`` steps of the dam
+break (after a 10-step warm-up that loads the compiled code) at spacings from 0.04 to 0.004 m
+(about 2 k to 100 k particles) and fits time per step ~ N^p. ``shared`` starts one busy Python
+process per spare core, then times 1 000 steps of the paper's explicit dam break (dx = 0.02 m)
+with the default thread setting and with ``--threads 1``. Every result prints the CPU steal of
+its run (a shared virtual machine: a run with steal is not comparable). Results go to
+bench/results/*.json, the scaling plot to docs/img/scaling.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+
+CHILD = r"""
+import json, resource, sys, time
+t0 = time.perf_counter()
+import sphframe
+over = json.loads(sys.argv[1])
+warm = over.pop("_warmup_steps", 0)
+sim = sphframe.prepare("dam_break", over)
+t_setup = time.perf_counter() - t0
+for _ in range(warm):
+    sim.advance(sim.next_dt(1e9))
+    sim._check()
+s = sim.run()
+s["import_and_setup_s"] = t_setup
+s["process_s"] = time.perf_counter() - t0
+s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print("RESULT " + json.dumps(s))
+"""
+
+
+def cpu_times():
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:]]
+    return v[7], sum(v[:8])
+
+
+def child(over: dict, env=None) -> dict:
+    s0, t0 = cpu_times()
+    out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(over)], capture_output=True,
+                         text=True, env=env or dict(os.environ))
+    s1, t1 = cpu_times()
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
+    if not line:
+        raise SystemExit(f"child failed:\n{out.stderr[-3000:]}")
+    res = json.loads(line[0][7:])
+    res["cpu_steal_pct"] = 100.0 * (s1 - s0) / max(t1 - t0, 1)
+    return res
+
+
+def base(tmp, **extra):
+    return {"output.writers": [], "output.progress": False, "output.log_every": 10 ** 6,
+            "output.dir": str(Path(tmp) / "out"), **extra}
+
+
+def scaling(args):
+    import numpy as np
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for dx in args.dx or [0.04, 0.02, 0.01, 0.007, 0.005, 0.004]:
+            r = child(base(tmp, **{"particles.dx_m": dx, "run.max_steps": args.steps + 10,
+                                   "time.end_s": 10.0, "_warmup_steps": 0}))
+            per_step = (r["stepping_s"] - r["first_step_s"]) / (r["steps"] - 1)
+            it = r["solver"]["pressure_projection.iterations"]["mean"]
+            rows.append({"dx_m": dx, "particles": r["particles"], "steps": r["steps"],
+                         "s_per_step": per_step, "iterations_mean": it,
+                         "ms_per_iteration": 1e3 * per_step / max(it, 1),
+                         "cpu_steal_pct": r["cpu_steal_pct"]})
+            print(f"dx {dx}: {r['particles']} particles, {1e3 * per_step:.1f} ms/step, "
+                  f"{it:.0f} iterations, steal {r['cpu_steal_pct']:.0f} %", flush=True)
+    n = np.array([r["particles"] for r in rows], float)
+    t = np.array([r["s_per_step"] for r in rows])
+    k = np.array([r["iterations_mean"] for r in rows])
+    p = np.polyfit(np.log(n), np.log(t), 1)[0]
+    q = np.polyfit(np.log(n), np.log(k), 1)[0]
+    print(f"time per step ~ N^{p:.2f}, iterations ~ N^{q:.2f}")
+    save("scaling", {"rows": rows, "time_exponent": p, "iteration_exponent": q})
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+    ax[0].loglog(n, 1e3 * t, "o-", label=f"measured, ~N^{p:.2f}")
+    ax[0].loglog(n, 1e3 * t[0] * (n / n[0]) ** 1.2, "k--", lw=0.8, label="N^1.2 (target)")
+    ax[0].set_xlabel("particles")
+    ax[0].set_ylabel("time per step [ms]")
+    ax[0].legend()
+    ax[1].semilogx(n, k, "s-")
+    ax[1].set_xlabel("particles")
+    ax[1].set_ylabel("CG iterations per step")
+    fig.suptitle(f"default scheme, dam break, first {args.steps} steps, 2 threads")
+    fig.tight_layout()
+    fig.savefig(HERE.parent / "docs" / "img" / "scaling.png", dpi=110)
+
+
+def coldstart(args):
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "numba_cache"
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+        out = {}
+        for label in ("cold", "warm"):
+            r = child(base(tmp, **{"run.max_steps": 1, "particles.dx_m": 0.01}), env)
+            out[label] = {"import_and_setup_s": r["import_and_setup_s"],
+                          "first_step_s": r["first_step_s"], "process_s": r["process_s"],
+                          "cpu_steal_pct": r["cpu_steal_pct"]}
+            print(label, out[label], flush=True)
+        shutil.rmtree(cache, ignore_errors=True)
+    save("coldstart", out)
+
+
+def shared(args):
+    spare = max(1, (os.cpu_count() or 2) - 1)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(spare)]
+    try:
+        time.sleep(1.0)
+        out = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for label, threads in (("default", 0), ("threads=1", 1)):
+                over = base(tmp, **{"scheme.name": "paper", "time.step": "fixed",
+                                    "time.dt_s": 4e-4, "run.max_steps": args.steps,
+                                    "time.end_s": 100.0, "run.threads": threads})
+                r = child(over)
+                out[label] = {"stepping_s": r["stepping_s"], "threads": r["threads"],
+                              "cpu_steal_pct": r["cpu_steal_pct"]}
+                print(label, out[label], flush=True)
+    finally:
+        for b in busy:
+            b.kill()
+    save("shared", out)
+
+
+def solution(args):
+    with tempfile.TemporaryDirectory() as tmp:
+        r = child(base(tmp, **{"particles.dx_m": args.dx, "time.end_s": args.tf}))
+    keep = {k: r[k] for k in ("particles", "steps", "setup_s", "first_step_s", "stepping_s",
+                              "wall_s", "process_s", "peak_rss_mb", "cpu_steal_pct", "solver",
+                              "threads")}
+    print(json.dumps(keep, indent=1))
+    save(f"solution_dx{args.dx:g}", keep)
+
+
+def save(name, data):
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / f"{name}.json").write_text(json.dumps(data, indent=1))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("scaling")
+    s.add_argument("--steps", type=int, default=30)
+    s.add_argument("--dx", type=float, nargs="*")
+    sub.add_parser("coldstart")
+    s = sub.add_parser("shared")
+    s.add_argument("--steps", type=int, default=1000)
+    s = sub.add_parser("solution")
+    s.add_argument("--dx", type=float, default=0.01)
+    s.add_argument("--tf", type=float, default=1.5)
+    args = ap.parse_args()
+    {"scaling": scaling, "coldstart": coldstart, "shared": shared, "solution": solution}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    main()
