@@ -1,4 +1,5 @@
-"""Throughput benchmark: the paper's dam break at several resolutions and thread counts.
+"""Throughput benchmark: the paper's dam break with the paper's scheme (explicit pressure,
+fixed dt) at several resolutions and thread counts.
 
 Each configuration runs in its own process (so peak memory and numba state are its own):
 ``steps`` time steps with output off; the time step scales with dx (dt = 0.02 dx s/m, i.e.
@@ -36,7 +37,7 @@ if steps > 0:
 else:
     over["tf"] = tf
 t0 = time.perf_counter()
-res = sphframe.run("dam_break", **over)
+res = sphframe.run("dam_break_paper", **over)
 s = res.summary
 s["process_s"] = time.perf_counter() - t0
 s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

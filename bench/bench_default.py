@@ -133,7 +133,7 @@ def shared(args):
         time.sleep(1.0)
         out = {}
         with tempfile.TemporaryDirectory() as tmp:
-            for label, threads in (("default", 0), ("threads=1", 1)):
+            for label, threads in (("default", 0), ("threads=1", 1), ("threads=2", 2)):
                 over = base(tmp, **{"scheme.name": "paper", "time.step": "fixed",
                                     "time.dt_s": 4e-4, "run.max_steps": args.steps,
                                     "time.end_s": 100.0, "run.threads": threads})

@@ -72,6 +72,7 @@ def run_sphframe(dx):
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         res = sphframe.run("martin_moyce", plugins=[rec], dx=dx, dt=0.025 * dx, tf=END_S, out=out,
+                           scheme__name="paper",
                            output__writers=[], output__progress=False)
         wall = time.perf_counter() - t0
     T = np.array([0.0] + rec.t) * np.sqrt(2 * G / A_M)

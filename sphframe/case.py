@@ -85,7 +85,8 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "progress": Param(True, "progress bar when the terminal is interactive", bool),
     },
     "run": {
-        "threads": Param(0, "numba threads (0 = all cores)", int, ge=0),
+        "threads": Param(0, "numba threads (0 = the cores idle when the run starts)", int,
+                         ge=0),
         "max_steps": Param(0, "stop after this many steps (0 = no limit)", int, ge=0),
         "domain_margin_m": Param(0.5, "a fluid particle this far outside every boundary's "
                                       "interior has escaped and stops the run", gt=0.0),

@@ -103,15 +103,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("cases", help="list the bundled cases").set_defaults(func=cmd_cases)
     sub.add_parser("plugins", help="list what each plugin registers").set_defaults(func=cmd_plugins)
     p = sub.add_parser("plot", help="render results to PNG (snapshots, validation plots)")
-    p.add_argument("what", choices=("snapshots", "front", "hydrostatic"),
+    p.add_argument("what", choices=("snapshots", "front", "hydrostatic", "energy", "vmax"),
                    help="snapshots: particles at given times; front: surge front vs "
-                        "Martin & Moyce; hydrostatic: pressure vs depth")
+                        "Martin & Moyce; hydrostatic: pressure vs depth; energy: E(t)/E0; "
+                        "vmax: max |v| / sqrt(gH) against time (from run.log)")
     p.add_argument("results", help="a results folder written by `sphframe run`")
     p.add_argument("--times", type=float, nargs="*", metavar="T",
                    help="snapshots: times [s] to show, each as the nearest frame "
                         "(default: the first, middle and last frames)")
     p.add_argument("--reference", metavar="CSV",
                    help="front: measured points to overlay, columns T,Z ('#' starts a comment)")
+    p.add_argument("--compare", nargs="+", metavar="RESULTS",
+                   help="energy: more results folders to draw on the same axes")
     p.add_argument("--dpi", type=int, default=150, help="resolution of the PNG (default 150)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     p.set_defaults(func=cmd_plot)

@@ -464,9 +464,84 @@ def plot_hydrostatic(results_dir, output, dpi: int = 150) -> Path:
     return _save(fig, output, dpi)
 
 
+def read_summary(results_dir) -> dict:
+    """The run's summary.json as a dict (a CaseError naming the file if it is missing)."""
+    import json
+    d = _results_dir(results_dir)
+    path = d / "summary.json"
+    if not path.is_file():
+        raise CaseError(str(path), None, "no summary.json: is this a finished `sphframe run` "
+                                         "folder?")
+    return json.loads(path.read_text())
+
+
+def read_log(results_dir) -> dict:
+    """run.log's columns as arrays, by their header names (``t_s``, ``vmax_m_s``, ...)."""
+    d = _results_dir(results_dir)
+    path = d / "run.log"
+    if not path.is_file():
+        raise CaseError(str(path), None, "no run.log: is this a `sphframe run` folder?")
+    lines = path.read_text().splitlines()
+    header = next((ln[1:].split() for ln in lines if ln.startswith("# step ")), None)
+    rows = [ln.split() for ln in lines if ln and not ln.startswith("#")]
+    if header is None or not rows:
+        raise CaseError(str(path), None, "has no statistics lines")
+    out = {}
+    for k, name in enumerate(header):
+        col = [r[k] for r in rows]
+        try:
+            out[name] = np.array(col, float)
+        except ValueError:
+            out[name] = np.array(col)
+    return out
+
+
+def plot_energy(results_dir, output, others=(), dpi: int = 150) -> Path:
+    """E(t)/E0 of the fluid (kinetic + potential, from summary.json) for one run and any
+    ``others`` on the same axes, labelled by case name and scheme."""
+    fig = _figure(6.0, 3.8)
+    ax = fig.add_subplot()
+    for k, d in enumerate([results_dir, *others]):
+        s = read_summary(d)
+        case = read_case(d)
+        e = s["energy"]
+        label = (f"{s['case']} ({case.get('scheme', {}).get('name', '?')} scheme): "
+                 f"max {e['max_E_over_E0']:.4f}")
+        ax.plot(e["t_s"], e["E_over_E0"], f"C{k}-", lw=1.4, label=label)
+    ax.axhline(1.0, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$E / E_0$ (fluid kinetic + potential)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, output, dpi)
+
+
+def plot_vmax(results_dir, output, dpi: int = 150) -> Path:
+    """Largest fluid speed over sqrt(g H) against time, from run.log (H: the first fluid
+    block's height), on a log scale: how still a still tank is."""
+    d = _results_dir(results_dir)
+    case = read_case(d)
+    log = read_log(d)
+    lo, hi = _block0(case, d)
+    H = float(hi[-1] - lo[-1])
+    g = float(np.linalg.norm(_case_value(case, "physics.gravity_m_s2", d)))
+    fig = _figure(6.0, 3.6)
+    ax = fig.add_subplot()
+    ax.semilogy(log["t_s"], log["vmax_m_s"] / np.sqrt(g * H), "C0-", lw=1.2)
+    ax.axhline(1e-3, color="C3", lw=0.8, ls="--", label="0.1 % of $\\sqrt{gH}$")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"max $|v|$ / $\sqrt{gH}$")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{case.get('case', {}).get('name', d.name)}: H = {H:g} m", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, output, dpi)
+
+
 # ------------------------------------------------------------------ command line
 def main(args) -> int:
-    """``sphframe plot {snapshots,front,hydrostatic} RESULTS -o OUT.png`` (from cli.py)."""
+    """``sphframe plot {snapshots,front,hydrostatic,energy,vmax} RESULTS -o OUT.png``."""
     what = args.what
     times = getattr(args, "times", None)
     reference = getattr(args, "reference", None)
@@ -475,6 +550,9 @@ def main(args) -> int:
         raise CaseError("--times", None, f"applies to `plot snapshots` only, not `plot {what}`")
     if reference is not None and what != "front":
         raise CaseError("--reference", None, f"applies to `plot front` only, not `plot {what}`")
+    others = getattr(args, "compare", None) or []
+    if others and what != "energy":
+        raise CaseError("--compare", None, f"applies to `plot energy` only, not `plot {what}`")
     if dpi <= 0:
         raise CaseError("--dpi", None, f"value {dpi} must be > 0")
     if what == "snapshots":
@@ -483,6 +561,10 @@ def main(args) -> int:
         out = plot_front(args.results, args.output, reference, dpi)
     elif what == "hydrostatic":
         out = plot_hydrostatic(args.results, args.output, dpi)
+    elif what == "energy":
+        out = plot_energy(args.results, args.output, others, dpi)
+    elif what == "vmax":
+        out = plot_vmax(args.results, args.output, dpi)
     else:                                   # argparse's choices prevent this
         raise CaseError("plot", None, f"unknown plot {what!r}")
     print(f"sphframe: wrote {out}", file=sys.stderr)

@@ -26,6 +26,7 @@ from .interfaces import BoundarySet, Context
 from .kernels import Kernel
 from .neighbours import NeighbourList
 from .particles import CORE_FIELDS, concatenate
+from .threads import threads_for
 
 log = logging.getLogger("sphframe")
 
@@ -75,13 +76,6 @@ def _mechanical_energy(pos, vel, mass, g, n_fluid):
             s += 0.5 * vel[i, k] * vel[i, k] - g[k] * pos[i, k]
         e += mass[i] * s
     return e
-
-
-def threads_for(requested: int) -> int:
-    """The numba thread count for ``run.threads`` (0 = every core this process may use)."""
-    if requested:
-        return requested
-    return min(len(os.sched_getaffinity(0)), numba.config.NUMBA_NUM_THREADS)
 
 
 class Simulation:

@@ -37,6 +37,8 @@ def _is_png(path):
     ["snapshots", "--times", "0", "0.004", "1.0"],
     ["front"],
     ["hydrostatic"],
+    ["energy"],
+    ["vmax"],
 ])
 def test_each_plot_writes_a_png(results, tmp_path, args, capsys):
     out = tmp_path / "sub" / "plot.png"
@@ -117,3 +119,21 @@ def test_option_for_another_plot_is_exit_2(results, tmp_path, capsys):
     assert main(["plot", "hydrostatic", str(results.out_dir), "--times", "0.1",
                  "-o", str(tmp_path / "x.png")]) == 2
     assert "--times" in capsys.readouterr().err
+
+
+def test_energy_and_log_readers_match_the_run(results, tmp_path):
+    s = plot.read_summary(results.out_dir)
+    assert s["energy"]["t_s"][0] == 0.0 and s["energy"]["E_over_E0"][0] == 1.0
+    log = plot.read_log(results.out_dir)
+    assert log["step"][-1] == results.summary["steps"]
+    assert log["t_s"][-1] == pytest.approx(results.summary["t_end_s"], abs=1e-6)
+    out = tmp_path / "energy.png"
+    assert main(["plot", "energy", str(results.out_dir), "--compare", str(results.out_dir),
+                 "-o", str(out)]) == 0
+    assert _is_png(out)
+
+
+def test_compare_only_for_energy(results, tmp_path, capsys):
+    assert main(["plot", "vmax", str(results.out_dir), "--compare", str(results.out_dir),
+                 "-o", str(tmp_path / "x.png")]) == 2
+    assert "--compare" in capsys.readouterr().err

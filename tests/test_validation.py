@@ -217,10 +217,47 @@ def test_dam_break_energy_never_rises(dam_break):
     assert e["E_over_E0"][-1] < 0.9  # and it does lose energy in the impacts
 
 
+def test_dam_break_steps_at_dx_0_01(tmp_path):
+    # the adaptive step: the dam break at dx = 0.01 m to t = 1.5 s in at most 2 000 steps
+    # (SPlisHSPlasH DFSPH, CFL-limited: 1 650; the paper's scheme at 4e-4 s: 3 750)
+    res, rec = _run("dam_break", tmp_path, dx=0.01, tf=1.5)
+    assert res.summary["status"] == "completed"
+    assert res.summary["t_end_s"] == pytest.approx(1.5, abs=1e-9)
+    assert res.summary["steps"] <= 2000, res.summary["steps"]
+    assert max(rec.outside) == 0 and max(rec.energy) <= 1.005
+
+
 def test_dam_break_paper_scheme(tmp_path):
     res, rec = _run("dam_break_paper", tmp_path, dx=0.04)
     assert res.summary["t_end_s"] == pytest.approx(1.6, abs=1e-6)
     _dam_break_checks(res, rec, 30 * 15)
+
+
+# ---------------------------------------------------------------- free fall
+# A 0.4 m x 0.4 m block released in mid-air falls freely: v = -g t everywhere and no pressure
+# (the reference is Newton). The paper's scheme does this exactly. The default scheme's
+# divergence, the adjoint of the corrected gradient, is not zero for a uniform velocity next to
+# a free surface, so its projection builds up +-5 kPa and the block's speeds spread by 25 %
+# after 0.1 s: the same defect holds the dam break's collapsing column back
+# (docs/validation.md). Strict xfail for the default: it reports itself once fixed.
+FREE_FALL = {"fluid.blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
+             "boundaries.tank.size_m": [1.0, 1.2], "fluid.initial_pressure": "zero"}
+
+
+@pytest.mark.parametrize("over", [
+    pytest.param({}, id="default", marks=pytest.mark.xfail(
+        strict=True, reason="the default scheme's projection is not consistent for a uniform "
+        "velocity at a free surface: a falling block builds up pressure")),
+    pytest.param({"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 5e-4}, id="paper")])
+def test_block_in_free_fall(tmp_path, over):
+    t = 0.1
+    res, _ = _run("still_tank", tmp_path, tf=t, **{k.replace(".", "__"): v
+                                                   for k, v in {**FREE_FALL, **over}.items()})
+    p = res.particles
+    nf = p.n_fluid
+    assert np.allclose(p.velocity[:nf, 1], -G * t, rtol=0.01)
+    assert np.abs(p.velocity[:nf, 0]).max() < 0.01 * G * t
+    assert np.abs(p.pressure[:nf]).max() < 0.01 * 1000.0 * G * 0.4
 
 
 # ---------------------------------------------------------------- 3-D without a rewrite

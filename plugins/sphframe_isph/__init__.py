@@ -57,7 +57,8 @@ DEFAULT = Scheme(
     },
     boundary_params={"tank": {"wall_pressure": "static"}},
     description="implicit orthogonal pressure projection (compiled CG), corrected gradient, "
-                "static wall pressure, shifting: quiet at rest, robust in splashes")
+                "static wall pressure, shifting, adaptive dt: quiet at rest; holds a collapsing "
+                "free surface back (docs/method.md)")
 
 
 @hookimpl
