@@ -98,9 +98,9 @@ def test_projection_is_at_rest(projection_jacobian):
 
 def test_projection_step_has_no_growing_mode(projection_jacobian):
     # at a small step and at the step the default takes at rest (time.dt_max_s). The largest
-    # eigenvalue is a zig-zag of the rows below the surface that grows at a fixed 0.0056 per
-    # second whatever the step (1.0000028 at 5e-4 s, 1.0000168 at 3e-3 s, 1.000056 at 1e-2 s),
-    # which is what sets the default dt_max_s
+    # eigenvalue is a zig-zag of the rows below the surface that grows at a fixed rate per
+    # second whatever the step: 1.0000008 at 5e-4 s, 1.0000048 at 3e-3 s, 1.000024 at 1e-2 s
+    # (without the grid-scale penalty 1.0000028, 1.0000168, 1.000056), which sets dt_max_s
     jac, sim = projection_jacobian
     if sim.dt > 5e-4:
         assert sim.dt == sim.case["time"]["dt_max_s"]
