@@ -58,6 +58,13 @@ def _tensor(t, i, dim):
     return t00, t01, t02, t10, t11, t12, t20, t21, t22
 
 
+#: Public names of the two unpacking helpers, for plugins' own compiled pair loops:
+#: ``r0, r1, r2 = pair_separation(rij, i, n, dim)`` (r_ij of the n-th pair of i, zeros beyond
+#: dim) and ``t00, ..., t22 = tensor_entries(t, i, dim)`` (t[i] row-major, zeros beyond dim).
+pair_separation = _sep
+tensor_entries = _tensor
+
+
 @njit(cache=True, inline="always")
 def _store_tensor(out, i, dim, t00, t01, t02, t10, t11, t12, t20, t21, t22):
     out[i, 0, 0] = t00

@@ -24,13 +24,14 @@ import numpy as np
 from numba import njit, prange
 
 from sphframe import CaseError, Operator, Param, StepFailed
-from sphframe.linalg import BlockRows, NormalSolver, block_matvec, block_rmatvec
+from sphframe import operators as sph
+from sphframe.linalg import BlockRows, NormalSolver, block_rmatvec
 
 from .surface import correction_matrices, free_surface_marks
 
 
 @njit(cache=True)
-def _map_csr(n, rows, cols, weights, offset_rows, offset, ptr, mcols, mw, moff, cursor):
+def _map_csr(rows, cols, weights, offset_rows, offset, mcols, mw, moff, cursor):
     """Add one boundary's pressure map to the per-particle map (ptr must hold its counts)."""
     for k in range(offset_rows.shape[0]):
         moff[offset_rows[k]] = offset[k]
@@ -40,14 +41,6 @@ def _map_csr(n, rows, cols, weights, offset_rows, offset, ptr, mcols, mw, moff, 
         mcols[s] = cols[k]
         mw[s] = weights[k]
         cursor[r] = s + 1
-
-
-@njit(cache=True)
-def _map_prefix(ptr, cursor):
-    for r in range(ptr.shape[0] - 1):
-        ptr[r + 1] += ptr[r]
-    for r in range(ptr.shape[0] - 1):
-        cursor[r] = ptr[r]
 
 
 @njit(cache=True)
@@ -85,23 +78,13 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, ind
     for i in prange(nf):
         e0 = indptr[i]
         e = e0 + 1
-        c00 = corr[i, 0, 0]
-        c01 = corr[i, 0, 1]
-        c10 = corr[i, 1, 0]
-        c11 = corr[i, 1, 1]
-        c02 = corr[i, 0, 2] if dim > 2 else 0.0
-        c12 = corr[i, 1, 2] if dim > 2 else 0.0
-        c20 = corr[i, 2, 0] if dim > 2 else 0.0
-        c21 = corr[i, 2, 1] if dim > 2 else 0.0
-        c22 = corr[i, 2, 2] if dim > 2 else 0.0
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
         s0 = s1 = s2 = 0.0
         o0 = o1 = o2 = 0.0
         for n in range(count[i]):
             j = index[i, n]
             f = mass[j] / (rho[j] * rho[i]) * fk[i, n]
-            r0 = rij[i, n, 0]
-            r1 = rij[i, n, 1]
-            r2 = rij[i, n, 2] if dim > 2 else 0.0
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
             g0 = f * (c00 * r0 + c01 * r1 + c02 * r2)
             g1 = f * (c10 * r0 + c11 * r1 + c12 * r2)
             g2 = f * (c20 * r0 + c21 * r1 + c22 * r2)
@@ -166,9 +149,8 @@ def _smoothing_rows(pairs, mass, rho, nf, indptr, indices, values):
             if j >= nf:
                 continue
             vw = mass[j] / rho[j] * wk[i, n]
-            d0 = -rij[i, n, 0]
-            d1 = -rij[i, n, 1]
-            d2 = -rij[i, n, 2] if dim > 2 else 0.0
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
+            d0, d1, d2 = -r0, -r1, -r2
             m0 += vw
             m10 += vw * d0
             m11 += vw * d1
@@ -218,11 +200,9 @@ def _smoothing_rows(pairs, mass, rho, nf, indptr, indices, values):
             j = index[i, n]
             if j >= nf:
                 continue
-            d0 = -rij[i, n, 0]
-            d1 = -rij[i, n, 1]
-            d2 = -rij[i, n, 2] if dim > 2 else 0.0
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
             indices[e] = j
-            values[e, 0] = -mass[j] / rho[j] * wk[i, n] * (a + b0 * d0 + b1 * d1 + b2 * d2)
+            values[e, 0] = -mass[j] / rho[j] * wk[i, n] * (a - b0 * r0 - b1 * r1 - b2 * r2)
             e += 1
 
 
@@ -341,14 +321,15 @@ class PressureProjection(Operator):
         self.map_off[:] = 0.0
         for m in maps:
             _map_count(m.rows, self.map_ptr)
-        _map_prefix(self.map_ptr, self.map_cursor)
+        _prefix(self.map_ptr)
+        self.map_cursor[:] = self.map_ptr[:-1]
         nnz = int(self.map_ptr[-1])
         if nnz > self.map_cols.shape[0]:
             self.map_cols = np.zeros(nnz * 5 // 4 + 16, dtype=np.int64)
             self.map_w = np.zeros(nnz * 5 // 4 + 16)
         for m in maps:
-            _map_csr(p.n, m.rows, m.cols, m.weights, m.offset_rows, m.offset, self.map_ptr,
-                     self.map_cols, self.map_w, self.map_off, self.map_cursor)
+            _map_csr(m.rows, m.cols, m.weights, m.offset_rows, m.offset, self.map_cols,
+                     self.map_w, self.map_off, self.map_cursor)
 
     def __call__(self, p, nbrs, dt):
         nf, n = p.n_fluid, p.n
@@ -392,10 +373,3 @@ class PressureProjection(Operator):
 
     def report(self):
         return self._last
-
-    def kinetic_residual(self, p):
-        """Diagnostics for tests: (B P, target) after the last call, both (nf, dim)."""
-        out = np.zeros_like(self.target)
-        block_matvec(self.B.indptr, self.B.indices, self.B.values, self.x * self.mask, out)
-        return out, self.target
-

@@ -73,14 +73,13 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
 
 
 @njit(cache=True)
-def _static_map(pairs, rho, own, n_fluid, g, start, rows, cols, weights, offset):
+def _static_map(pairs, rho, own, n_fluid, g, rows, cols, weights, offset):
     """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays;
     returns the number of entries, or -1 if ``rows`` is too short."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     m = 0
     for k in range(own.shape[0]):
-        start[k] = m
         w = own[k]
         total = 0.0
         for n in range(count[w]):
@@ -103,7 +102,6 @@ def _static_map(pairs, rho, own, n_fluid, g, start, rows, cols, weights, offset)
             off += weight * rho[f] * rg
             m += 1
         offset[k] = off
-    start[own.shape[0]] = m
     return m
 
 
@@ -302,23 +300,23 @@ class Tank(Boundary):
         if self._own is None:
             self._own = np.concatenate([self.walls, self.dummies]).astype(np.int64)
             self._map_offset = np.zeros(len(self._own))
-            self._map_start = np.zeros(len(self._own) + 1, dtype=np.int64)
             self._g = np.asarray(self.ctx.gravity_m_s2, float)
-        m = -1
-        while m < 0:  # grows (rarely) when the fluid crowds the walls more than ever before
-            if self._map_w is None or m == -2:
-                cap = 2 * (self._map_w.shape[0] if self._map_w is not None
-                           else len(self._own) * pairs[1].shape[1] // 2 + 16)
-                self._map_rows = np.zeros(cap, dtype=np.int64)
-                self._map_cols = np.zeros(cap, dtype=np.int64)
-                self._map_w = np.zeros(cap)
-            m = _static_map(pairs, particles.density, self._own, self.n_fluid,
-                            self._g, self._map_start, self._map_rows, self._map_cols,
-                            self._map_w, self._map_offset)
-            m = -2 if m < 0 else m
+        if self._map_w is None:
+            self._grow_map(len(self._own) * pairs[1].shape[1] // 2 + 16)
+        while True:  # grows (rarely) when the fluid crowds the walls more than ever before
+            m = _static_map(pairs, particles.density, self._own, self.n_fluid, self._g,
+                            self._map_rows, self._map_cols, self._map_w, self._map_offset)
+            if m >= 0:
+                break
+            self._grow_map(2 * self._map_w.shape[0])
         return PressureMap(rows=self._map_rows[:m], cols=self._map_cols[:m],
                            weights=self._map_w[:m], offset_rows=self._own,
                            offset=self._map_offset)
+
+    def _grow_map(self, capacity):
+        self._map_rows = np.zeros(capacity, dtype=np.int64)
+        self._map_cols = np.zeros(capacity, dtype=np.int64)
+        self._map_w = np.zeros(capacity)
 
     def enforce(self, particles):
         if not self.p["safeguard"]:
