@@ -9,9 +9,13 @@ step allocates nothing once the run has settled.
 
 :func:`solve_normal` solves the weighted normal equations ``B^T W B x = c`` (a discrete
 least-squares projection, symmetric positive semi-definite) by conjugate gradients with a
-Jacobi preconditioner, warm-started from ``x``. Columns can be frozen through a mask (fixed at
-zero, e.g. Dirichlet pressures), and a column with no entries is frozen automatically, so the
-system of a splash never becomes singular through an isolated particle.
+Jacobi preconditioner, warm-started from ``x``. Each iteration reads B once, row by row,
+scattering ``w_r B_r^T (B_r x)`` into buffers of fixed row chunks that are added in chunk
+order, and every dot product is summed the same way: the solution does not depend on the
+thread count. Extra components of an entry are extra rows (a penalty stacked with the
+gradient). Columns can be frozen through a mask (fixed at zero, e.g. Dirichlet pressures),
+and a column with no entries is frozen automatically, so the system of a splash never
+becomes singular through an isolated particle.
 """
 
 from __future__ import annotations
@@ -122,68 +126,173 @@ def block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, out):
         out[c] = s
 
 
+#: Row chunks of the scatter kernels below: a fixed number, so that every sum is taken in the
+#: same order whatever the thread count (results do not depend on it).
+CHUNKS = 16
+
+
+@njit(cache=True)
+def _ordered_sum(part):
+    """Chunk partial sums added in chunk order (not a parallel reduction: ``part.sum()`` in
+    a parallel function would be one, and depend on the thread count)."""
+    s = 0.0
+    for m in range(part.shape[0]):
+        s += part[m]
+    return s
+
+
+@njit(cache=True)
+def _chunk_bands(indptr, indices, nc, chunks, lo, hi):
+    """Columns [lo[k], hi[k]) that the rows of chunk k touch (particles sorted by cell keep
+    them a narrow band, so the per-chunk buffers are cleared and summed only there)."""
+    nr = indptr.shape[0] - 1
+    for k in range(chunks):
+        a = nc
+        b = 0
+        for e in range(indptr[k * nr // chunks], indptr[(k + 1) * nr // chunks]):
+            c = indices[e]
+            a = min(a, c)
+            b = max(b, c + 1)
+        lo[k] = a
+        hi[k] = max(a, b)
+
+
 @njit(cache=True, parallel=True)
-def _normal_diagonal(t_indptr, t_values, t_rows, weight, u_indptr, u_values, u_rows, u_weight,
-                     mask, diag):
-    """Jacobi preconditioner: the diagonal of B^T W B + D^T W2 D; columns without entries in
-    B are frozen."""
-    nc = t_indptr.shape[0] - 1
-    dim = t_values.shape[1]
-    for c in prange(nc):
+def _gather_chunks(lo, hi, buf, mask, x, out, part):
+    """out[c] = mask[c] sum_k buf[k, c] over the chunks whose band holds c, in chunk order;
+    returns x . out (summed per fixed chunk, then in chunk order)."""
+    nc = out.shape[0]
+    chunks = lo.shape[0]
+    for m in prange(chunks):
         s = 0.0
-        for e in range(t_indptr[c], t_indptr[c + 1]):
-            v2 = 0.0
-            for k in range(dim):
-                v2 += t_values[e, k] * t_values[e, k]
-            s += weight[t_rows[e]] * v2
-        if s > 0.0 and mask[c] != 0:
-            if c < u_indptr.shape[0] - 1:
-                for e in range(u_indptr[c], u_indptr[c + 1]):
-                    s += u_weight[u_rows[e]] * u_values[e, 0] * u_values[e, 0]
-            diag[c] = 1.0 / s
+        for c in range(m * nc // chunks, (m + 1) * nc // chunks):
+            v = 0.0
+            if mask[c] != 0:
+                for k in range(chunks):
+                    if lo[k] <= c and c < hi[k]:
+                        v += buf[k, c]
+            out[c] = v
+            s += x[c] * v
+        part[m, 0] = s
+    return _ordered_sum(part[:, 0])
+
+
+@njit(cache=True, parallel=True)
+def _scatter_normal(indptr, indices, values, weight, x, lo, hi, buf):
+    """buf[k] = the part of B^T W B x from chunk k's rows, in one pass over B: each row's
+    y_r = B_r x is formed and at once scattered back as w_r B_r^T y_r."""
+    nr = indptr.shape[0] - 1
+    nk = values.shape[1]
+    chunks = lo.shape[0]
+    for k in prange(chunks):
+        for c in range(lo[k], hi[k]):
+            buf[k, c] = 0.0
+        for r in range(k * nr // chunks, (k + 1) * nr // chunks):
+            y0 = y1 = y2 = y3 = 0.0
+            for e in range(indptr[r], indptr[r + 1]):
+                xc = x[indices[e]]
+                y0 += values[e, 0] * xc
+                if nk > 1:
+                    y1 += values[e, 1] * xc
+                if nk > 2:
+                    y2 += values[e, 2] * xc
+                if nk > 3:
+                    y3 += values[e, 3] * xc
+            w = weight[r]
+            y0 *= w
+            y1 *= w
+            y2 *= w
+            y3 *= w
+            for e in range(indptr[r], indptr[r + 1]):
+                d = values[e, 0] * y0
+                if nk > 1:
+                    d += values[e, 1] * y1
+                if nk > 2:
+                    d += values[e, 2] * y2
+                if nk > 3:
+                    d += values[e, 3] * y3
+                buf[k, indices[e]] += d
+
+
+@njit(cache=True, parallel=True)
+def _scatter_rhs(indptr, indices, values, weight, y, lo, hi, buf):
+    """buf[k] = chunk k's part of B^T W y (y: (nr, components))."""
+    nr = indptr.shape[0] - 1
+    nk = values.shape[1]
+    chunks = lo.shape[0]
+    for k in prange(chunks):
+        for c in range(lo[k], hi[k]):
+            buf[k, c] = 0.0
+        for r in range(k * nr // chunks, (k + 1) * nr // chunks):
+            w = weight[r]
+            for e in range(indptr[r], indptr[r + 1]):
+                d = 0.0
+                for m in range(nk):
+                    d += values[e, m] * y[r, m]
+                buf[k, indices[e]] += w * d
+
+
+@njit(cache=True, parallel=True)
+def _scatter_diagonal(indptr, indices, values, weight, lo, hi, buf):
+    """buf[k] = chunk k's part of diag(B^T W B)."""
+    nr = indptr.shape[0] - 1
+    nk = values.shape[1]
+    chunks = lo.shape[0]
+    for k in prange(chunks):
+        for c in range(lo[k], hi[k]):
+            buf[k, c] = 0.0
+        for r in range(k * nr // chunks, (k + 1) * nr // chunks):
+            w = weight[r]
+            for e in range(indptr[r], indptr[r + 1]):
+                d = 0.0
+                for m in range(nk):
+                    d += values[e, m] * values[e, m]
+                buf[k, indices[e]] += w * d
+
+
+@njit(cache=True, parallel=True)
+def _invert_diagonal(diag, mask):
+    """Jacobi preconditioner; a column without entries is frozen (the system of a splash
+    never turns singular through an isolated particle)."""
+    for c in prange(diag.shape[0]):
+        if diag[c] > 0.0 and mask[c] != 0:
+            diag[c] = 1.0 / diag[c]
         else:
             diag[c] = 0.0
             mask[c] = 0
 
 
-@njit(cache=True)
-def _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx, u_val,
-           u_tptr, u_trows, u_tval, u_weight, mask, x, y, yu, out, tmp):
-    """out = B^T W B x + D^T W2 D x (D may have no rows)."""
-    block_matvec(indptr, indices, values, x, y)
-    block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, out)
-    if u_ptr.shape[0] > 1:
-        block_matvec(u_ptr, u_idx, u_val, x, yu)
-        block_rmatvec(u_tptr, u_trows, u_tval, u_weight, yu, mask, tmp)
-        for i in range(out.shape[0]):
-            out[i] += tmp[i]
+@njit(cache=True, parallel=True)
+def _dot(a, b, part):
+    """a . b, summed per fixed chunk and then in chunk order (thread-count independent);
+    part: (CHUNKS, 2) work array."""
+    n = a.shape[0]
+    for m in prange(CHUNKS):
+        s = 0.0
+        for i in range(m * n // CHUNKS, (m + 1) * n // CHUNKS):
+            s += a[i] * b[i]
+        part[m, 0] = s
+    return _ordered_sum(part[:, 0])
 
 
 @njit(cache=True, parallel=True)
-def _dot(a, b):
-    s = 0.0
-    for i in prange(a.shape[0]):
-        s += a[i] * b[i]
-    return s
-
-
-@njit(cache=True, parallel=True)
-def _precondition(dinv, r, z):
-    s = 0.0
-    for i in prange(r.shape[0]):
-        z[i] = dinv[i] * r[i]
-        s += r[i] * z[i]
-    return s
-
-
-@njit(cache=True, parallel=True)
-def _update(x, r, p, q, alpha):
-    s = 0.0
-    for i in prange(x.shape[0]):
-        x[i] += alpha * p[i]
-        r[i] -= alpha * q[i]
-        s += r[i] * r[i]
-    return s
+def _step(x, r, p, q, dinv, z, alpha, part):
+    """x += alpha p, r -= alpha q, z = M^-1 r; returns (r . r, r . z), summed as in _dot."""
+    n = x.shape[0]
+    for m in prange(CHUNKS):
+        rr = 0.0
+        rz = 0.0
+        for i in range(m * n // CHUNKS, (m + 1) * n // CHUNKS):
+            x[i] += alpha * p[i]
+            ri = r[i] - alpha * q[i]
+            r[i] = ri
+            zi = dinv[i] * ri
+            z[i] = zi
+            rr += ri * ri
+            rz += ri * zi
+        part[m, 0] = rr
+        part[m, 1] = rz
+    return _ordered_sum(part[:, 0]), _ordered_sum(part[:, 1])
 
 
 @njit(cache=True, parallel=True)
@@ -200,85 +309,90 @@ def _freeze(x, mask):
 
 
 @njit(cache=True)
-def _pcg_normal(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx,
-                u_val, u_tptr, u_trows, u_tval, u_weight, c, x, mask, rtol, max_iter, dinv, r, z,
-                p, q, y, yu, tmp):
-    _normal_diagonal(t_indptr, t_values, t_rows, weight, u_tptr, u_tval, u_trows, u_weight,
-                     mask, dinv)
+def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo, hi, buf, part,
+                dinv, r, z, p, q):
+    _chunk_bands(indptr, indices, c.shape[0], lo.shape[0], lo, hi)
+    _scatter_diagonal(indptr, indices, values, weight, lo, hi, buf)
+    _gather_chunks(lo, hi, buf, mask, dinv, dinv, part)
+    _invert_diagonal(dinv, mask)
     _freeze(x, mask)
     _freeze(c, mask)
-    cnorm = math.sqrt(_dot(c, c))
+    cnorm = math.sqrt(_dot(c, c, part))
     if cnorm == 0.0:
         x[:] = 0.0
         return 0, 0.0
-    _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx, u_val,
-           u_tptr, u_trows, u_tval, u_weight, mask, x, y, yu, q, tmp)
-    rr = 0.0
+    _scatter_normal(indptr, indices, values, weight, x, lo, hi, buf)
+    _gather_chunks(lo, hi, buf, mask, x, q, part)
     for i in range(r.shape[0]):
         r[i] = c[i] - q[i]
-        rr += r[i] * r[i]
+        p[i] = 0.0
+    rr, rz = _step(x, r, p, q, dinv, z, 0.0, part)
     res = math.sqrt(rr) / cnorm
     if res <= rtol:
         return 0, res
-    rz = _precondition(dinv, r, z)
     p[:] = z
     it = 0
     while it < max_iter:
         it += 1
-        _apply(indptr, indices, values, t_indptr, t_rows, t_values, weight, u_ptr, u_idx,
-               u_val, u_tptr, u_trows, u_tval, u_weight, mask, p, y, yu, q, tmp)
-        pq = _dot(p, q)
+        _scatter_normal(indptr, indices, values, weight, p, lo, hi, buf)
+        pq = _gather_chunks(lo, hi, buf, mask, p, q, part)
         if not pq > 0.0:  # p in the null space (or NaN): nothing more to gain
             break
         alpha = rz / pq
-        rr = _update(x, r, p, q, alpha)
+        rr, rz_new = _step(x, r, p, q, dinv, z, alpha, part)
         res = math.sqrt(rr) / cnorm
         if res <= rtol:
             break
-        rz_new = _precondition(dinv, r, z)
         _direction(p, z, rz_new / rz)
         rz = rz_new
     return it, res
 
 
 class NormalSolver:
-    """Work arrays for :func:`solve_normal` on ``nc`` unknowns, ``nr`` row blocks of B and
-    ``nu`` scalar rows of the penalty D (0: none)."""
+    """Work arrays for :func:`solve_normal` on ``nc`` unknowns (``nr`` and ``dim`` are the
+    row blocks and components of the matrices it will see; kept for the caller's checks)."""
 
-    def __init__(self, nr: int, nc: int, dim: int, nu: int = 0):
+    def __init__(self, nr: int, nc: int, dim: int):
+        self.nr, self.nc, self.dim = nr, nc, dim
         self.dinv = np.zeros(nc)
         self.r = np.zeros(nc)
         self.z = np.zeros(nc)
         self.p = np.zeros(nc)
         self.q = np.zeros(nc)
-        self.tmp = np.zeros(nc)
-        self.y = np.zeros((nr, dim))
-        self.yu = np.zeros((max(nu, 1), 1))
-        self._none = BlockRows(0, nc, 1, 1)
-        self._no_weight = np.zeros(1)
+        self.lo = np.zeros(CHUNKS, dtype=np.int64)
+        self.hi = np.zeros(CHUNKS, dtype=np.int64)
+        self.buf = np.zeros((CHUNKS, nc))
+        self.part = np.zeros((CHUNKS, 2))
 
-    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
-              D: BlockRows | None = None, d_weight=None):
-        """Solve ``(B^T W B + D^T W2 D) x = c`` in place (see :func:`solve_normal`)."""
-        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self, D, d_weight)
+    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int):
+        """Solve ``B^T W B x = c`` in place (see :func:`solve_normal`)."""
+        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self)
+
+    def rhs(self, B: BlockRows, weight, y, mask, out) -> None:
+        """``out = mask * B^T W y`` (y: (nr, components)) without the transposed copy."""
+        _chunk_bands(B.indptr, B.indices, out.shape[0], CHUNKS, self.lo, self.hi)
+        _scatter_rhs(B.indptr, B.indices, B.values, weight, y, self.lo, self.hi, self.buf)
+        _gather_chunks(self.lo, self.hi, self.buf, mask, out, out, self.part)
 
 
 def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
-                 work: NormalSolver, D: BlockRows | None = None, d_weight=None):
-    """Preconditioned conjugate gradients on ``(B^T W B + D^T W2 D) x = c``, from ``x``.
+                 work: NormalSolver):
+    """Preconditioned conjugate gradients on the normal equations ``B^T W B x = c``, from
+    ``x`` (a warm start).
 
-    ``B`` a :class:`BlockRows` with its transpose filled; ``weight`` (nr,) the row weights W
-    (e.g. particle masses) [any units]; ``D`` an optional scalar (dim 1) :class:`BlockRows`
-    over the same columns with row weights ``d_weight``, a positive semi-definite penalty
-    (e.g. on grid-scale oscillations); ``c`` (nc,) the right-hand side (modified: zeroed on
-    frozen columns); ``mask`` (nc,) int8, 1 for unknowns and 0 for columns fixed at zero (set
-    to 0 here also for columns with no entries in B). Stops when ``|c - A x| <= rtol |c|``
-    (relative residual) or after ``max_iter`` iterations. Returns ``(iterations, residual)``;
-    the caller decides what a residual above ``rtol`` means.
+    ``B`` a :class:`BlockRows` (up to 4 components per entry; extra components are extra
+    rows, e.g. a penalty, stacked with the block); ``weight`` (nr,) the row weights W (e.g.
+    particle masses) [any units]; ``c`` (nc,) the right-hand side (modified: zeroed on frozen
+    columns); ``mask`` (nc,) int8, 1 for unknowns and 0 for columns fixed at zero (set to 0
+    here also for columns with no entries in B). Each iteration reads B once: the product
+    ``B^T (W (B p))`` is formed row by row and scattered into per-chunk buffers summed in a
+    fixed order, so no transposed copy is needed and the result does not depend on the thread
+    count. Stops when ``|c - A x| <= rtol |c|`` (relative residual) or after ``max_iter``
+    iterations. Returns ``(iterations, residual)``; the caller decides what a residual above
+    ``rtol`` means.
     """
-    if D is None:
-        D, d_weight = work._none, work._no_weight
-    return _pcg_normal(B.indptr, B.indices, B.values, B.t_indptr, B.t_rows, B.t_values,
-                       weight, D.indptr, D.indices, D.values, D.t_indptr, D.t_rows, D.t_values,
-                       d_weight, c, x, mask, float(rtol), int(max_iter), work.dinv, work.r,
-                       work.z, work.p, work.q, work.y, work.yu, work.tmp)
+    if B.values.shape[1] > 4:
+        raise ValueError("solve_normal handles at most 4 components per entry")
+    return _pcg_normal(B.indptr, B.indices, B.values, weight, c, x, mask, float(rtol),
+                       int(max_iter), work.lo, work.hi, work.buf, work.part, work.dinv,
+                       work.r, work.z, work.p, work.q)

@@ -53,9 +53,11 @@ def test_matvec_and_weighted_transpose_match_dense(dim):
         assert np.all(np.diff(rows) >= 0)
 
 
-def test_normal_equations_solved_to_the_least_squares_solution():
+@pytest.mark.parametrize("dim", [2, 3, 4])
+def test_normal_equations_solved_to_the_least_squares_solution(dim):
+    # dim 3 and 4: a 2-D or 3-D gradient with the penalty stacked as one more component
     rng = np.random.default_rng(2)
-    nr, nc, dim = 60, 40, 2
+    nr, nc = 60, 40
     B, dense = random_block_rows(rng, nr, nc, dim, per_row=6)
     w = rng.uniform(0.5, 2.0, nr)
     t = rng.normal(size=(nr, dim))
@@ -63,9 +65,10 @@ def test_normal_equations_solved_to_the_least_squares_solution():
     frozen = [3, 17]
     mask[frozen] = 0
     c = np.zeros(nc)
-    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, t, mask, c)
+    solver = NormalSolver(nr, nc, dim)
+    solver.rhs(B, w, t, mask, c)
     x = rng.normal(size=nc)  # a poor initial guess, with values on the frozen columns
-    it, res = NormalSolver(nr, nc, dim).solve(B, w, c, x, mask, 1e-12, 500)
+    it, res = solver.solve(B, w, c, x, mask, 1e-12, 500)
     assert res <= 1e-12 and 0 < it < 500
     keep = np.flatnonzero(mask)
     sw = np.sqrt(np.repeat(w, dim))
@@ -110,3 +113,46 @@ def test_iteration_cap_reports_the_residual_reached():
     block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, rng.normal(size=(nr, dim)), mask, c)
     it, res = NormalSolver(nr, nc, dim).solve(B, w, c, np.zeros(nc), mask, 1e-14, 3)
     assert it == 3 and 1e-14 < res < 1.0
+
+
+@pytest.mark.parametrize("dim", [2, 4])
+def test_right_hand_side_without_the_transpose_matches_dense(dim):
+    rng = np.random.default_rng(7)
+    nr, nc = 50, 35
+    B, dense = random_block_rows(rng, nr, nc, dim, per_row=5)
+    w = rng.uniform(0.5, 2.0, nr)
+    y = rng.normal(size=(nr, dim))
+    mask = np.ones(nc, dtype=np.int8)
+    mask[[2, 9]] = 0
+    out = np.full(nc, np.nan)
+    NormalSolver(nr, nc, dim).rhs(B, w, y, mask, out)
+    ref = dense.T @ (np.repeat(w, dim) * y.ravel())
+    assert np.allclose(out[mask == 1], ref[mask == 1], rtol=1e-12, atol=1e-12)
+    assert np.all(out[mask == 0] == 0.0)
+
+
+def test_solution_does_not_depend_on_the_thread_count():
+    # the scatter sums are taken per fixed row chunk and added in chunk order
+    numba = pytest.importorskip("numba")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    rng = np.random.default_rng(8)
+    nr, nc, dim = 400, 300, 3
+    B, _ = random_block_rows(rng, nr, nc, dim, per_row=8)
+    w = rng.uniform(0.5, 2.0, nr)
+    mask = np.ones(nc, dtype=np.int8)
+    c = np.zeros(nc)
+    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, rng.normal(size=(nr, dim)), mask, c)
+    saved = numba.get_num_threads()
+    results = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            x = np.zeros(nc)
+            it, res = NormalSolver(nr, nc, dim).solve(B, w, c.copy(), x, mask.copy(), 1e-10,
+                                                      50)
+            results.append((it, res, x))
+    finally:
+        numba.set_num_threads(saved)
+    (it1, res1, x1), (it2, res2, x2) = results
+    assert it1 == it2 and res1 == res2 and np.array_equal(x1, x2)

@@ -12,10 +12,11 @@ divergence that is the exact adjoint of the gradient: the projection removes pre
 of v** that is a discrete pressure gradient, so it can never add kinetic energy, and the step
 map about rest has no growing mode.
 
-``B`` (the gradient as a sparse matrix over the fluid pressures, boundary maps folded in) is
-assembled every step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the
-normal equations are solved by Jacobi-preconditioned conjugate gradients
-(:func:`sphframe.linalg.solve_normal`), warm-started from the last pressure.
+``B`` (the gradient as a sparse matrix over the fluid pressures, boundary maps folded in, with
+the grid-scale penalty's row stacked as one more component of each entry) is assembled every
+step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the normal equations
+are solved by Jacobi-preconditioned conjugate gradients (:func:`sphframe.linalg.solve_normal`),
+one pass over B per iteration, warm-started from the last pressure.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from numba import njit, prange
 
 from sphframe import CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
-from sphframe.linalg import BlockRows, NormalSolver, block_rmatvec
+from sphframe.linalg import BlockRows, NormalSolver
 
 from .surface import correction_matrices, free_surface_marks
 
@@ -70,15 +71,21 @@ def _prefix(indptr):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, indptr, indices,
-              values, g_offset):
-    """Fill B's rows (see :func:`_row_sizes`) and the gradient of the boundary offsets."""
+def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, penalty, indptr,
+              indices, values, g_offset):
+    """Fill B's rows (see :func:`_row_sizes`) and the gradient of the boundary offsets.
+
+    Each entry holds the dim components of the gradient and, as one more component, the row
+    of ``penalty * (I - S)`` (``penalty`` (nf,) [1/(kg/m^3 m)]; zero on boundary entries), so
+    that B^T W B is the projection's matrix with the grid-scale penalty already in it."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     for i in prange(nf):
         e0 = indptr[i]
         e = e0 + 1
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
+        ok, ia, ib0, ib1, ib2 = _interpolation(pairs, mass, rho, nf, i)
+        pen = penalty[i] if ok else 0.0
         s0 = s1 = s2 = 0.0
         o0 = o1 = o2 = 0.0
         for n in range(count[i]):
@@ -97,6 +104,8 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, ind
                 values[e, 1] = g1
                 if dim > 2:
                     values[e, 2] = g2
+                values[e, dim] = -pen * mass[j] / rho[j] * wk[i, n] * (
+                    ia - ib0 * r0 - ib1 * r1 - ib2 * r2)
                 e += 1
             else:
                 for k in range(map_ptr[j], map_ptr[j + 1]):
@@ -106,6 +115,7 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, ind
                     values[e, 1] = g1 * w
                     if dim > 2:
                         values[e, 2] = g2 * w
+                    values[e, dim] = 0.0
                     e += 1
                 o = map_off[j]
                 o0 += g0 * o
@@ -116,108 +126,85 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, ind
         values[e0, 1] = s1
         if dim > 2:
             values[e0, 2] = s2
+        values[e0, dim] = pen * (1.0 - mass[i] / rho[i] * w0 * ia)
         g_offset[i, 0] = o0
         g_offset[i, 1] = o1
         if dim > 2:
             g_offset[i, 2] = o2
 
 
-@njit(cache=True, parallel=True)
-def _smoothing_sizes(pairs, nf, indptr):
-    count, index, rij, fk, wk, w0 = pairs
-    for i in prange(nf):
-        s = 1
-        for n in range(count[i]):
-            s += 1 if index[i, n] < nf else 0
-        indptr[i + 1] = s
-
-
-@njit(cache=True, parallel=True)
-def _smoothing_rows(pairs, mass, rho, nf, indptr, indices, values):
-    """Rows of I - S, S the linear-exact kernel interpolation over fluid neighbours
-    (S_ij = V_j W_ij (a_i + b_i . (r_j - r_i)) with sum_j S_ij = 1 and
-    sum_j S_ij (r_j - r_i) = 0): zero on every linear field, about 2 on a zig-zag. A particle
-    whose moments are singular (a droplet) gets an empty row."""
+@njit(cache=True)
+def _interpolation(pairs, mass, rho, nf, i):
+    """Coefficients (ok, a, b) of S, the linear-exact kernel interpolation at fluid particle
+    i over its fluid neighbours: S_ij = V_j W_ij (a + b . (r_j - r_i)), so that
+    sum_j S_ij = 1 and sum_j S_ij (r_j - r_i) = 0. ok is False where the moments are
+    singular (a droplet): that particle's row of I - S is then left empty."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
-    for i in prange(nf):
-        m0 = mass[i] / rho[i] * w0
-        m10 = m11 = m12 = 0.0
-        q00 = q01 = q02 = q11 = q12 = q22 = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            if j >= nf:
-                continue
-            vw = mass[j] / rho[j] * wk[i, n]
-            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            d0, d1, d2 = -r0, -r1, -r2
-            m0 += vw
-            m10 += vw * d0
-            m11 += vw * d1
-            m12 += vw * d2
-            q00 += vw * d0 * d0
-            q01 += vw * d0 * d1
-            q02 += vw * d0 * d2
-            q11 += vw * d1 * d1
-            q12 += vw * d1 * d2
-            q22 += vw * d2 * d2
-        # b = -Q^-1 m1 a, a = 1 / (m0 - m1 . Q^-1 m1)
-        if dim == 2:
-            det = q00 * q11 - q01 * q01
-            ok = det > 1e-12 * (q00 + q11) * (q00 + q11)
-            if ok:
-                u0 = (q11 * m10 - q01 * m11) / det
-                u1 = (q00 * m11 - q01 * m10) / det
-                u2 = 0.0
-        else:
-            c00 = q11 * q22 - q12 * q12
-            c01 = q02 * q12 - q01 * q22
-            c02 = q01 * q12 - q02 * q11
-            det = q00 * c00 + q01 * c01 + q02 * c02
-            tr = q00 + q11 + q22
-            ok = det > 1e-12 * tr * tr * tr
-            if ok:
-                c11 = q00 * q22 - q02 * q02
-                c12 = q01 * q02 - q00 * q12
-                c22 = q00 * q11 - q01 * q01
-                u0 = (c00 * m10 + c01 * m11 + c02 * m12) / det
-                u1 = (c01 * m10 + c11 * m11 + c12 * m12) / det
-                u2 = (c02 * m10 + c12 * m11 + c22 * m12) / det
-        e = indptr[i]
-        den = m0 - (u0 * m10 + u1 * m11 + u2 * m12) if ok else 0.0
-        if not (ok and den > 1e-12 * m0):
-            indptr_end = indptr[i + 1]
-            for k in range(e, indptr_end):
-                indices[k] = i
-                values[k, 0] = 0.0
+    m0 = mass[i] / rho[i] * w0
+    m10 = m11 = m12 = 0.0
+    q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+    for n in range(count[i]):
+        j = index[i, n]
+        if j >= nf:
             continue
-        a = 1.0 / den
-        b0, b1, b2 = -u0 * a, -u1 * a, -u2 * a
-        indices[e] = i
-        values[e, 0] = 1.0 - mass[i] / rho[i] * w0 * a
-        e += 1
-        for n in range(count[i]):
-            j = index[i, n]
-            if j >= nf:
-                continue
-            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            indices[e] = j
-            values[e, 0] = -mass[j] / rho[j] * wk[i, n] * (a - b0 * r0 - b1 * r1 - b2 * r2)
-            e += 1
-
-
-@njit(cache=True, parallel=True)
-def _smoothing_weights(mass, rho, scale, nf, out):
-    for i in prange(nf):
-        out[i] = scale * mass[i] / (rho[i] * rho[i])
+        vw = mass[j] / rho[j] * wk[i, n]
+        r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
+        d0, d1, d2 = -r0, -r1, -r2
+        m0 += vw
+        m10 += vw * d0
+        m11 += vw * d1
+        m12 += vw * d2
+        q00 += vw * d0 * d0
+        q01 += vw * d0 * d1
+        q02 += vw * d0 * d2
+        q11 += vw * d1 * d1
+        q12 += vw * d1 * d2
+        q22 += vw * d2 * d2
+    u0 = u1 = u2 = 0.0
+    if dim == 2:  # b = -Q^-1 m1 a, a = 1 / (m0 - m1 . Q^-1 m1)
+        det = q00 * q11 - q01 * q01
+        ok = det > 1e-12 * (q00 + q11) * (q00 + q11)
+        if ok:
+            u0 = (q11 * m10 - q01 * m11) / det
+            u1 = (q00 * m11 - q01 * m10) / det
+    else:
+        c00 = q11 * q22 - q12 * q12
+        c01 = q02 * q12 - q01 * q22
+        c02 = q01 * q12 - q02 * q11
+        det = q00 * c00 + q01 * c01 + q02 * c02
+        tr = q00 + q11 + q22
+        ok = det > 1e-12 * tr * tr * tr
+        if ok:
+            c11 = q00 * q22 - q02 * q02
+            c12 = q01 * q02 - q00 * q12
+            c22 = q00 * q11 - q01 * q01
+            u0 = (c00 * m10 + c01 * m11 + c02 * m12) / det
+            u1 = (c01 * m10 + c11 * m11 + c12 * m12) / det
+            u2 = (c02 * m10 + c12 * m11 + c22 * m12) / det
+    den = m0 - (u0 * m10 + u1 * m11 + u2 * m12) if ok else 0.0
+    if not (ok and den > 1e-12 * m0):
+        return False, 0.0, 0.0, 0.0, 0.0
+    a = 1.0 / den
+    return True, a, -u0 * a, -u1 * a, -u2 * a
 
 
 @njit(cache=True, parallel=True)
 def _target(vel, g_offset, inv_dt, nf, out):
-    """v** / dt - G(offsets): what B P must match [Pa m^2/kg / m = m/s^2]."""
+    """v** / dt - G(offsets): what B P must match [Pa m^2/kg / m = m/s^2]; the penalty
+    component's target is zero."""
+    dim = vel.shape[1]
     for i in prange(nf):
-        for k in range(vel.shape[1]):
+        for k in range(dim):
             out[i, k] = vel[i, k] * inv_dt - g_offset[i, k]
+        out[i, dim] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def _penalty_scale(rho, scale, nf, out):
+    """sqrt(beta) / (rho h) per row: weighted by m, the penalty beta m/(rho h)^2 |(I-S)P|^2."""
+    for i in prange(nf):
+        out[i] = scale / rho[i]
 
 
 @njit(cache=True, parallel=True)
@@ -294,14 +281,14 @@ class PressureProjection(Operator):
                                 "is an affine map of the fluid pressure (a tank: "
                                 "wall_pressure = 'static')")
         nf, n, dim = p.n_fluid, p.n, p.dim
-        self.B = BlockRows(nf, nf, dim, nf * 24)
-        self.solver = NormalSolver(nf, nf, dim, nf)
-        self.D = BlockRows(nf, nf, 1, nf * 16)
-        self.d_weight = np.zeros(nf)
+        # one component per gradient direction, one for the grid-scale penalty
+        self.B = BlockRows(nf, nf, dim + 1, nf * 24)
+        self.solver = NormalSolver(nf, nf, dim + 1)
+        self.penalty = np.zeros(nf)
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
         self.c = np.zeros(nf)
-        self.target = np.zeros((nf, dim))
+        self.target = np.zeros((nf, dim + 1))
         self.g_offset = np.zeros((nf, dim))
         self.map_ptr = np.zeros(n + 1, dtype=np.int64)
         self.map_off = np.zeros(n)
@@ -342,26 +329,16 @@ class PressureProjection(Operator):
         _row_sizes(pairs, nf, self.map_ptr, B.indptr)
         _prefix(B.indptr)
         B.reserve(int(B.indptr[-1]))
+        _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
         _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
-                  self.map_off, B.indptr, B.indices, B.values, self.g_offset)
-        B.transpose()
+                  self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
         _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
         weight = p.mass[:nf]
-        block_rmatvec(B.t_indptr, B.t_rows, B.t_values, weight, self.target, self.mask, self.c)
-        D = None
-        if self.p["smoothing"] > 0.0:
-            D = self.D
-            _smoothing_sizes(pairs, nf, D.indptr)
-            _prefix(D.indptr)
-            D.reserve(int(D.indptr[-1]))
-            _smoothing_rows(pairs, p.mass, p.density, nf, D.indptr, D.indices, D.values)
-            D.transpose()
-            _smoothing_weights(p.mass, p.density, self.p["smoothing"] / self.ctx.h_m ** 2, nf,
-                               self.d_weight)
+        self.solver.rhs(B, weight, self.target, self.mask, self.c)
         self.x[:] = p.pressure[:nf]  # warm start (carrying it forward at its rate: 17 % more)
         it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
-                                    self.p["max_iterations"], D, self.d_weight)
+                                    self.p["max_iterations"])
         self._last = (it, res)
         if not res <= self.p["rtol"]:
             raise StepFailed(f"pressure_projection did not converge: relative residual "
