@@ -319,7 +319,8 @@ def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo,
     _freeze(c, mask)
     cnorm = math.sqrt(_dot(c, c, part))
     if cnorm == 0.0:
-        x[:] = 0.0
+        for i in range(x.shape[0]):
+            x[i] = 0.0
         return 0, 0.0
     _scatter_normal(indptr, indices, values, weight, x, lo, hi, buf)
     _gather_chunks(lo, hi, buf, mask, x, q, part)
@@ -330,7 +331,8 @@ def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo,
     res = math.sqrt(rr) / cnorm
     if res <= rtol:
         return 0, res
-    p[:] = z
+    for i in range(p.shape[0]):  # (not p[:] = z: its shape check compiles error formatting)
+        p[i] = z[i]
     it = 0
     while it < max_iter:
         it += 1
