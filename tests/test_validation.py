@@ -260,6 +260,91 @@ def test_block_in_free_fall(tmp_path, over):
     assert np.abs(p.pressure[:nf]).max() < 0.01 * 1000.0 * G * 0.4
 
 
+# ---------------------------------------------------------------- standing wave
+# The still tank's first sloshing mode (1 m wide, 0.5 m deep, dx = 0.02 m), started from linear
+# theory's velocity field at the instant of zero elevation, amplitude a = 0.01 m (ka = 0.03, so
+# linear): the horizontal centroid of the fluid oscillates with the mode. Its period must be
+# that of the dispersion relation w^2 = g k tanh(k d) (../shared/reference/README.md, "Linear
+# waves") within 5 %, and it must keep more than 90 % of its amplitude from one period to the
+# next (water's viscous damping takes about 1e-4 per period here). The wave flume (issue #11)
+# needs both. Measured on 15 December 2026 (docs/validation.md), each scheme at its own steps:
+# the paper's scheme (dt = 5e-4 s) -6.3 % in period and 23 % of the amplitude lost per period;
+# the default (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface defect does
+# not go away with resolution). All four are strict xfails: they report themselves once fixed.
+class StandingWave:
+    """Test plugin: starts mode 1 of a rectangular tank and records the fluid's centroid."""
+
+    def __init__(self, width_m, depth_m, amplitude_m):
+        self.L, self.d, self.a = width_m, depth_m, amplitude_m
+        self.k = np.pi / width_m
+        self.omega = np.sqrt(G * self.k * np.tanh(self.k * depth_m))
+        self.t, self.xc = [], []
+
+    @sphframe.hookimpl
+    def sphframe_run_start(self, sim):
+        # eta = a cos(kx) cos(wt) at wt = pi/2: eta = 0 and the potential flow at its fastest
+        p = sim.particles
+        nf, k = p.n_fluid, self.k
+        x, y = p.position[:nf, 0], p.position[:nf, 1]
+        amp = self.a * G * k / (self.omega * np.cosh(k * self.d))
+        p.velocity[:nf, 0] = amp * np.cosh(k * y) * np.sin(k * x)
+        p.velocity[:nf, 1] = -amp * np.sinh(k * y) * np.cos(k * x)
+
+    @sphframe.hookimpl
+    def sphframe_step_end(self, sim):
+        p = sim.particles
+        self.t.append(sim.t)
+        self.xc.append(p.position[:p.n_fluid, 0].mean() - 0.5 * self.L)
+
+    def period_and_decay(self):
+        """(mean period between zero up-crossings [s], mean ratio of successive peaks)."""
+        t, s = np.array(self.t), np.array(self.xc)
+        up = np.flatnonzero((s[:-1] < 0.0) & (s[1:] >= 0.0))
+        tz = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
+        period = float(np.diff(tz).mean())
+        peaks = np.array([s[(t >= a) & (t < b)].max() for a, b in zip(tz[:-1], tz[1:])])
+        return period, float(np.mean(peaks[1:] / peaks[:-1]))
+
+
+@pytest.fixture(scope="module")
+def standing_wave(tmp_path_factory):
+    """scheme name -> its StandingWave record over 4.5 s (3.8 periods), each run once."""
+    waves = {}
+
+    def get(scheme):
+        if scheme not in waves:
+            wave = StandingWave(1.0, 0.5, 0.01)
+            case = "still_tank" if scheme == "default" else "still_tank_paper"
+            sphframe.run(case, plugins=[wave], out=str(tmp_path_factory.mktemp(scheme)),
+                         output__writers=[], output__progress=False, tf=4.5)
+            waves[scheme] = wave
+        return waves[scheme]
+
+    return get
+
+
+@pytest.mark.parametrize("scheme", [
+    pytest.param("default", marks=pytest.mark.xfail(
+        strict=True, reason="the default scheme's free-surface defect slows the wave: period "
+        "+22 % at dx = 0.02 m")),
+    pytest.param("paper", marks=pytest.mark.xfail(
+        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m"))])
+def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
+    wave = standing_wave(scheme)
+    period, _ = wave.period_and_decay()
+    assert period == pytest.approx(2.0 * np.pi / wave.omega, rel=0.05)
+
+
+@pytest.mark.parametrize("scheme", [
+    pytest.param("default", marks=pytest.mark.xfail(
+        strict=True, reason="the default scheme loses 43 % of the amplitude per period")),
+    pytest.param("paper", marks=pytest.mark.xfail(
+        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period"))])
+def test_standing_wave_keeps_its_amplitude(standing_wave, scheme):
+    _, decay = standing_wave(scheme).period_and_decay()
+    assert decay > 0.9
+
+
 # ---------------------------------------------------------------- 3-D without a rewrite
 def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
     # The core and the standard plugins are dimension-generic: a coarse 3-D tank runs through
