@@ -46,10 +46,14 @@ def main(argv=None) -> int:
     ap.add_argument("--tf", type=float, default=4.5, help="simulated time [s]")
     ap.add_argument("--schemes", nargs="+", default=["default", "paper"], choices=list(CASES))
     ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "standing_wave.png"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a case override, as for sphframe run")
     args = ap.parse_args(argv)
 
     import sphframe
+    from sphframe.case import parse_value
 
+    over = {k: parse_value(v) for k, v in (a.split("=", 1) for a in args.set)}
     StandingWave = _standing_wave_class()
     rows, curves = [], {}
     for scheme in args.schemes:
@@ -57,7 +61,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             res = sphframe.run(CASES[scheme], plugins=[wave], out=tmp, output__writers=[],
-                               output__progress=False, tf=args.tf, dx=args.dx)
+                               output__progress=False, tf=args.tf, dx=args.dx, **over)
         period, decay = wave.period_and_decay()
         t_lin = 2.0 * np.pi / wave.omega
         rows.append((scheme, res.summary["steps"], period, (period / t_lin - 1.0) * 100.0,
