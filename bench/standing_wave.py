@@ -7,10 +7,11 @@ reference is the dispersion relation w^2 = g k tanh(k d), k = pi / L
 (../shared/reference/README.md, "Linear waves"): T = 1.1818 s. Water's own viscous damping is
 about 1e-4 of the amplitude per period here, so every larger loss is numerical.
 
-    python bench/standing_wave.py                 # dx = 0.02 m, both schemes, 4.5 s
+    python bench/standing_wave.py                 # dx = 0.02 m, the three schemes, 4.5 s
     python bench/standing_wave.py --dx 0.01 --schemes default --tf 3
 
-Each scheme runs at its own steps (the default adaptive, the paper's scheme its fixed 5e-4 s).
+Each scheme runs at its own steps (default and ppe adaptive, the paper's scheme its fixed
+5e-4 s).
 Uses the ``StandingWave`` plugin of tests/test_validation.py (the test and this study measure
 the same thing). Writes docs/img/standing_wave.png and prints a Markdown table. Never part of
 the test run.
@@ -29,7 +30,9 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-CASES = {"default": "still_tank", "paper": "still_tank_paper"}
+#: scheme -> (case, overrides)
+CASES = {"default": ("still_tank", {}), "paper": ("still_tank_paper", {}),
+         "ppe": ("still_tank", {"scheme.name": "ppe"})}
 
 
 def _standing_wave_class():
@@ -44,7 +47,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.02, help="particle spacing [m]")
     ap.add_argument("--tf", type=float, default=4.5, help="simulated time [s]")
-    ap.add_argument("--schemes", nargs="+", default=["default", "paper"], choices=list(CASES))
+    ap.add_argument("--schemes", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "standing_wave.png"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a case override, as for sphframe run")
@@ -60,8 +63,10 @@ def main(argv=None) -> int:
         wave = StandingWave(1.0, 0.5, 0.01)
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            res = sphframe.run(CASES[scheme], plugins=[wave], out=tmp, output__writers=[],
-                               output__progress=False, tf=args.tf, dx=args.dx, **over)
+            case, scheme_over = CASES[scheme]
+            keys = {k.replace(".", "__"): v for k, v in {**scheme_over, **over}.items()}
+            res = sphframe.run(case, plugins=[wave], out=tmp, output__writers=[],
+                               output__progress=False, tf=args.tf, dx=args.dx, **keys)
         period, decay = wave.period_and_decay()
         t_lin = 2.0 * np.pi / wave.omega
         rows.append((scheme, res.summary["steps"], period, (period / t_lin - 1.0) * 100.0,

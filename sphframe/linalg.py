@@ -398,3 +398,128 @@ def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
     return _pcg_normal(B.indptr, B.indices, B.values, weight, c, x, mask, float(rtol),
                        int(max_iter), work.lo, work.hi, work.buf, work.part, work.dinv,
                        work.r, work.z, work.p, work.q)
+
+
+@njit(cache=True, parallel=True)
+def _csr_matvec(indptr, indices, values, mask, x, out):
+    """out[r] = mask[r] sum_e values[e, 0] x[indices[e]] (a scalar BlockRows)."""
+    for r in prange(indptr.shape[0] - 1):
+        s = 0.0
+        if mask[r] != 0:
+            for e in range(indptr[r], indptr[r + 1]):
+                s += values[e, 0] * x[indices[e]]
+        out[r] = s
+
+
+@njit(cache=True, parallel=True)
+def _csr_diagonal(indptr, indices, values, mask, dinv):
+    """Jacobi preconditioner of a square scalar BlockRows; a row with a zero diagonal is
+    frozen."""
+    for r in prange(indptr.shape[0] - 1):
+        d = 0.0
+        for e in range(indptr[r], indptr[r + 1]):
+            if indices[e] == r:
+                d += values[e, 0]
+        if d != 0.0 and mask[r] != 0:
+            dinv[r] = 1.0 / d
+        else:
+            dinv[r] = 0.0
+            mask[r] = 0
+
+
+@njit(cache=True, parallel=True)
+def _scale(a, x, out):
+    for i in prange(x.shape[0]):
+        out[i] = a[i] * x[i]
+
+
+@njit(cache=True, parallel=True)
+def _combine(out, a, x, b, y):
+    """out = a x + b y (elementwise scalars a, b)."""
+    for i in prange(out.shape[0]):
+        out[i] = a * x[i] + b * y[i]
+
+
+@njit(cache=True, parallel=True)
+def _bicg_direction(p, r, v, beta, omega):
+    for i in prange(p.shape[0]):
+        p[i] = r[i] + beta * (p[i] - omega * v[i])
+
+
+@njit(cache=True, parallel=True)
+def _bicg_update(x, r, s, t, ph, sh, alpha, omega):
+    for i in prange(x.shape[0]):
+        x[i] += alpha * ph[i] + omega * sh[i]
+        r[i] = s[i] - omega * t[i]
+
+
+@njit(cache=True)
+def _bicgstab(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r, rhat, p, ph,
+              v, s, sh, t):
+    _csr_diagonal(indptr, indices, values, mask, dinv)
+    _freeze(x, mask)
+    _freeze(b, mask)
+    bnorm = math.sqrt(_dot(b, b, part))
+    if bnorm == 0.0:
+        for i in range(x.shape[0]):
+            x[i] = 0.0
+        return 0, 0.0
+    _csr_matvec(indptr, indices, values, mask, x, v)
+    _combine(r, 1.0, b, -1.0, v)
+    res = math.sqrt(_dot(r, r, part)) / bnorm
+    if res <= rtol:
+        return 0, res
+    for i in range(r.shape[0]):
+        rhat[i] = r[i]
+        p[i] = 0.0
+        v[i] = 0.0
+    rho_old = alpha = omega = 1.0
+    it = 0
+    while it < max_iter:
+        it += 1
+        rho = _dot(rhat, r, part)
+        if rho == 0.0 or not math.isfinite(rho):  # breakdown: report the residual reached
+            break
+        _bicg_direction(p, r, v, (rho / rho_old) * (alpha / omega), omega)
+        _scale(dinv, p, ph)
+        _csr_matvec(indptr, indices, values, mask, ph, v)
+        alpha = rho / _dot(rhat, v, part)
+        _combine(s, 1.0, r, -alpha, v)
+        res = math.sqrt(_dot(s, s, part)) / bnorm
+        if res <= rtol:
+            _combine(x, 1.0, x, alpha, ph)
+            break
+        _scale(dinv, s, sh)
+        _csr_matvec(indptr, indices, values, mask, sh, t)
+        tt = _dot(t, t, part)
+        omega = _dot(t, s, part) / tt if tt > 0.0 else 0.0
+        _bicg_update(x, r, s, t, ph, sh, alpha, omega)
+        res = math.sqrt(_dot(r, r, part)) / bnorm
+        if res <= rtol or omega == 0.0:
+            break
+        rho_old = rho
+    return it, res
+
+
+class BiCGStabSolver:
+    """Jacobi-preconditioned BiCGSTAB for a square, non-symmetric scalar :class:`BlockRows`
+    system ``A x = b`` on ``n`` unknowns, with work arrays that are reused from solve to solve.
+    Every dot product is summed per fixed chunk, so the result does not depend on the thread
+    count."""
+
+    def __init__(self, n: int):
+        self.part = np.zeros((CHUNKS, 2))
+        (self.dinv, self.r, self.rhat, self.p, self.ph, self.v, self.s, self.sh,
+         self.t) = (np.zeros(n) for _ in range(9))
+
+    def solve(self, A: BlockRows, b, x, mask, rtol: float, max_iter: int):
+        """Solve ``A x = b`` in place from ``x`` (a warm start). ``mask`` (n,) int8: 1 for
+        unknowns, 0 for unknowns fixed at zero (their rows and columns drop out; a row with
+        a zero diagonal is frozen too); ``b`` is zeroed on them. Stops at
+        ``|b - A x| <= rtol |b|`` or after ``max_iter`` iterations; returns
+        ``(iterations, relative residual)``."""
+        if A.values.shape[1] != 1:
+            raise ValueError("BiCGStabSolver needs a scalar BlockRows (dim = 1)")
+        return _bicgstab(A.indptr, A.indices, A.values, b, x, mask, float(rtol), int(max_iter),
+                         self.part, self.dinv, self.r, self.rhat, self.p, self.ph, self.v,
+                         self.s, self.sh, self.t)

@@ -262,6 +262,11 @@ def _shao_lo_coefficient(mj, rho_i, rho_j, f, r0, r1, r2, eta2):
     return 8.0 * mj * f * d2 / (rs * rs * (d2 + eta2))
 
 
+#: Public name for plugins' own compiled loops: ``shao_lo_coefficient(m_j, rho_i, rho_j, f,
+#: r0, r1, r2, eta2)`` with f = (dW/dr)/r of the pair [1/(kg/m^3) / m^2 per unit of A].
+shao_lo_coefficient = _shao_lo_coefficient
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
     """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.

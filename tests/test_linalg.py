@@ -156,3 +156,32 @@ def test_solution_does_not_depend_on_the_thread_count():
         numba.set_num_threads(saved)
     (it1, res1, x1), (it2, res2, x2) = results
     assert it1 == it2 and res1 == res2 and np.array_equal(x1, x2)
+
+
+def test_bicgstab_solves_a_nonsymmetric_system_with_frozen_unknowns():
+    from sphframe.linalg import BiCGStabSolver
+
+    rng = np.random.default_rng(9)
+    n = 120
+    A = BlockRows(n, n, 1, n * 8)
+    dense = np.zeros((n, n))
+    e = 0
+    for r in range(n):  # diagonally dominant, non-symmetric: a convection-diffusion stencil
+        A.indptr[r] = e
+        for c, v in ((r, 4.0), ((r + 1) % n, -1.5), ((r - 1) % n, -0.5),
+                     ((r + 7) % n, rng.uniform(-1, 1))):
+            A.indices[e], A.values[e, 0] = c, v
+            dense[r, c] += v
+            e += 1
+    A.indptr[n] = e
+    mask = np.ones(n, dtype=np.int8)
+    frozen = [4, 50]
+    mask[frozen] = 0
+    b = rng.normal(size=n)
+    x = rng.normal(size=n)
+    it, res = BiCGStabSolver(n).solve(A, b.copy(), x, mask, 1e-12, 200)
+    keep = np.flatnonzero(mask)
+    ref = np.linalg.solve(dense[np.ix_(keep, keep)], b[keep])
+    assert res <= 1e-12 and 0 < it < 200
+    assert np.allclose(x[keep], ref, rtol=1e-9, atol=1e-11)
+    assert np.all(x[frozen] == 0.0)

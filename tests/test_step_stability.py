@@ -169,3 +169,17 @@ def test_tank_static_walls_continue_hydrostatic_pressure():
     reached = np.unique(pmap.rows)
     exact = 1000.0 * 9.81 * (y_s - p.position[reached, 1])
     assert np.allclose(p.pressure[reached], exact, rtol=1e-12, atol=1e-8)
+
+
+@pytest.mark.xfail(strict=True, reason="the ppe scheme's step map grows slowly about rest: "
+                   "1.000039 at 5e-4 s (a position mode), 1.00013 at 3e-3 s (a surface wave)")
+@pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
+def test_ppe_step_has_no_growing_mode(dt):
+    # the consistent pressure Poisson equation is not an orthogonal projection, so nothing
+    # bounds the step map's eigenvalues by 1; the still tank stays below 3e-7 m/s for 60 s
+    # all the same (docs/method.md), the growth being far too slow to lift round-off
+    jac, sim = step_jacobian(projection_case(), {"scheme.name": "ppe"}, t_rest_s=0.5, dt=dt)
+    p = sim.particles
+    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
+    growth = np.abs(np.linalg.eigvals(jac)).max()
+    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"

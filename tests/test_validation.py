@@ -248,7 +248,8 @@ FREE_FALL = {"fluid.blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
     pytest.param({}, id="default", marks=pytest.mark.xfail(
         strict=True, reason="the default scheme's projection is not consistent for a uniform "
         "velocity at a free surface: a falling block builds up pressure")),
-    pytest.param({"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 5e-4}, id="paper")])
+    pytest.param({"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 5e-4}, id="paper"),
+    pytest.param({"scheme.name": "ppe"}, id="ppe")])
 def test_block_in_free_fall(tmp_path, over):
     t = 0.1
     res, _ = _run("still_tank", tmp_path, tf=t, **{k.replace(".", "__"): v
@@ -270,7 +271,8 @@ def test_block_in_free_fall(tmp_path, over):
 # needs both. Measured on 15 December 2026 (docs/validation.md), each scheme at its own steps:
 # the paper's scheme (dt = 5e-4 s) -6.3 % in period and 23 % of the amplitude lost per period;
 # the default (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface defect does
-# not go away with resolution). All four are strict xfails: they report themselves once fixed.
+# not go away with resolution); the ppe scheme (consistent divergence) +0.6 % and 1 %. The
+# other four are strict xfails: they report themselves once fixed.
 class StandingWave:
     """Test plugin: starts mode 1 of a rectangular tank and records the fluid's centroid."""
 
@@ -314,9 +316,10 @@ def standing_wave(tmp_path_factory):
     def get(scheme):
         if scheme not in waves:
             wave = StandingWave(1.0, 0.5, 0.01)
-            case = "still_tank" if scheme == "default" else "still_tank_paper"
+            case = "still_tank_paper" if scheme == "paper" else "still_tank"
             sphframe.run(case, plugins=[wave], out=str(tmp_path_factory.mktemp(scheme)),
-                         output__writers=[], output__progress=False, tf=4.5)
+                         output__writers=[], output__progress=False, tf=4.5,
+                         **({"scheme__name": "ppe"} if scheme == "ppe" else {}))
             waves[scheme] = wave
         return waves[scheme]
 
@@ -328,7 +331,8 @@ def standing_wave(tmp_path_factory):
         strict=True, reason="the default scheme's free-surface defect slows the wave: period "
         "+22 % at dx = 0.02 m")),
     pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m"))])
+        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m")),
+    "ppe"])
 def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
     wave = standing_wave(scheme)
     period, _ = wave.period_and_decay()
@@ -339,7 +343,8 @@ def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
     pytest.param("default", marks=pytest.mark.xfail(
         strict=True, reason="the default scheme loses 43 % of the amplitude per period")),
     pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period"))])
+        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period")),
+    "ppe"])
 def test_standing_wave_keeps_its_amplitude(standing_wave, scheme):
     _, decay = standing_wave(scheme).period_and_decay()
     assert decay > 0.9

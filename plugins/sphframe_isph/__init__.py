@@ -61,10 +61,26 @@ DEFAULT = Scheme(
                 "free surface back (docs/method.md)")
 
 
+#: The default's steps with the consistent pressure Poisson equation instead of the orthogonal
+#: projection: the corrected divergence of v** as its source, so a free surface that moves
+#: (waves, a falling block) sees no spurious pressure. Not energy-stable: it gains about 1 % of
+#: the dam break's energy during the collapse and fails at the wall impact (docs/method.md).
+#: rtol 1e-6: at 1e-4 the un-removed divergence gains 3 % of the energy by t = 0.4 s.
+PPE = Scheme(
+    steps=DEFAULT.steps,
+    step_params={**DEFAULT.step_params,
+                 "pressure_projection": {"formulation": "ppe", "rtol": 1e-6}},
+    boundary_params=DEFAULT.boundary_params,
+    description="the default with the consistent pressure Poisson equation: waves and free "
+                "fall right, quiet at rest; not energy-stable, fails at violent wall impacts "
+                "(experimental, docs/method.md)")
+
+
 @hookimpl
 def sphframe_register_schemes(registry):
     registry.add("default", DEFAULT, DEFAULT.description)
     registry.add("paper", PAPER, PAPER.description)
+    registry.add("ppe", PPE, PPE.description)
 
 
 @hookimpl

@@ -26,7 +26,7 @@ from numba import njit, prange
 
 from sphframe import CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
-from sphframe.linalg import BlockRows, NormalSolver
+from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
 from .surface import correction_matrices, free_surface_marks
 
@@ -131,6 +131,81 @@ def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, pen
         g_offset[i, 1] = o1
         if dim > 2:
             g_offset[i, 2] = o2
+
+
+@njit(cache=True, parallel=True)
+def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, eta2, indptr,
+                  indices, values, l_const):
+    """Fill the consistent Laplacian of ``formulation = "ppe"`` in B's row layout (see
+    :func:`_row_sizes`): row i is sum_j K_ij (P_i - P_j - (L_i grad P)_i . r_ij), K_ij Shao &
+    Lo's coefficient, L_i grad P the corrected gradient (the one pressure_correction applies),
+    boundary pressures through their maps; ``l_const`` gets the maps' offsets' part. Exact
+    (zero) for a linear pressure also where the free surface or a wall truncates the kernel."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(nf):
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
+        # c_i = sum_j K_ij r_ij, the first moment the corrected gradient's term removes
+        m0 = m1 = m2 = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
+            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            m0 += k * r0
+            m1 += k * r1
+            m2 += k * r2
+        e0 = indptr[i]
+        e = e0 + 1
+        diag = 0.0
+        const = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
+            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            f = mass[j] / rho[j] * fk[i, n]   # V_j L_i grad_i W_ij, dotted with c_i:
+            cg = f * (m0 * (c00 * r0 + c01 * r1 + c02 * r2)
+                      + m1 * (c10 * r0 + c11 * r1 + c12 * r2)
+                      + m2 * (c20 * r0 + c21 * r1 + c22 * r2))
+            diag += k + cg   # the self entries of K and of -c_i . grad
+            if j < nf:
+                indices[e] = j
+                values[e, 0] = -k - cg
+                e += 1
+            else:
+                for q in range(map_ptr[j], map_ptr[j + 1]):
+                    indices[e] = map_cols[q]
+                    values[e, 0] = (-k - cg) * map_w[q]
+                    e += 1
+                const += (-k - cg) * map_off[j]
+        indices[e0] = i
+        values[e0, 0] = diag
+        l_const[i] = const
+
+
+@njit(cache=True, parallel=True)
+def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
+    """(1/dt) D(v**) - l_const, D the corrected difference divergence
+    sum_j V_j (u_j - u_i) . L_i grad_i W_ij over all neighbours. A boundary particle counts
+    with its velocity plus ``wall_dv`` (g dt): the part of v** that the static walls'
+    hydrostatic pressure removes, so that a fluid at rest has no source."""
+    count, index, rij, fk, wk, w0 = pairs
+    dim = rij.shape[2]
+    for i in prange(nf):
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
+        s = 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
+            f = mass[j] / rho[j] * fk[i, n]
+            g0 = f * (c00 * r0 + c01 * r1 + c02 * r2)
+            g1 = f * (c10 * r0 + c11 * r1 + c12 * r2)
+            g2 = f * (c20 * r0 + c21 * r1 + c22 * r2)
+            extra = 0.0 if j < nf else 1.0
+            d0 = vel[j, 0] + extra * wall_dv[0] - vel[i, 0]
+            d1 = vel[j, 1] + extra * wall_dv[1] - vel[i, 1] if dim > 1 else 0.0
+            d2 = vel[j, 2] + extra * wall_dv[2] - vel[i, 2] if dim > 2 else 0.0
+            s += g0 * d0 + g1 * d1 + g2 * d2
+        out[i] = s * inv_dt - l_const[i]
 
 
 @njit(cache=True)
@@ -247,6 +322,12 @@ class PressureProjection(Operator):
                        "which the corrected gradient cannot see; zero on linear pressure, so "
                        "rest stays exact; 0 = the plain projection (far slower to solve)",
                        ge=0.0),
+        "formulation": Param("orthogonal", "'orthogonal': the least-kinetic-energy projection "
+                             "(cannot add energy; its divergence is wrong at a moving free "
+                             "surface); 'ppe': the consistent pressure Poisson equation "
+                             "sum K (P_i - P_j - grad P . r) = D(v**)/dt with the corrected "
+                             "divergence (right at a free surface, not energy-stable): "
+                             "docs/method.md", str, choices=("orthogonal", "ppe")),
         "rtol": Param(1e-4, "relative residual |c - A P| / |c| of the normal equations at "
                             "which conjugate gradients stop", gt=0.0, le=0.1),
         "max_iterations": Param(5000, "conjugate-gradient iterations at most; more stops the "
@@ -285,6 +366,11 @@ class PressureProjection(Operator):
         self.B = BlockRows(nf, nf, dim + 1, nf * 24)
         self.solver = NormalSolver(nf, nf, dim + 1)
         self.penalty = np.zeros(nf)
+        if self.p["formulation"] == "ppe":
+            self.L = BlockRows(nf, nf, 1, nf * 24)
+            self.ppe_solver = BiCGStabSolver(nf)
+            self.l_const = np.zeros(nf)
+            self.wall_dv = np.zeros(3)
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
         self.c = np.zeros(nf)
@@ -325,6 +411,21 @@ class PressureProjection(Operator):
         corr = correction_matrices(p, nbrs, self.p["max_correction_gain"])
         p["free_surface"][:nf] = surface[:nf]
         self._boundary_map(p, nbrs)
+        if self.p["formulation"] == "ppe":
+            it, res = self._solve_ppe(p, pairs, surface, corr, dt)
+        else:
+            it, res = self._solve_orthogonal(p, pairs, surface, corr, dt)
+        self._last = (it, res)
+        if not res <= self.p["rtol"]:
+            raise StepFailed(f"pressure_projection did not converge: relative residual "
+                             f"{res:.3e} after {it} iterations (rtol {self.p['rtol']:g}, "
+                             f"max_iterations {self.p['max_iterations']})")
+        _store_pressure(self.x, self.mask, nf, n, self.map_ptr, self.map_cols, self.map_w,
+                        self.map_off, p.pressure)
+        return p
+
+    def _solve_orthogonal(self, p, pairs, surface, corr, dt):
+        nf = p.n_fluid
         B = self.B
         _row_sizes(pairs, nf, self.map_ptr, B.indptr)
         _prefix(B.indptr)
@@ -339,14 +440,23 @@ class PressureProjection(Operator):
         self.x[:] = p.pressure[:nf]  # warm start (carrying it forward at its rate: 17 % more)
         it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
                                     self.p["max_iterations"])
-        self._last = (it, res)
-        if not res <= self.p["rtol"]:
-            raise StepFailed(f"pressure_projection did not converge: relative residual "
-                             f"{res:.3e} after {it} iterations (rtol {self.p['rtol']:g}, "
-                             f"max_iterations {self.p['max_iterations']})")
-        _store_pressure(self.x, self.mask, nf, n, self.map_ptr, self.map_cols, self.map_w,
-                        self.map_off, p.pressure)
-        return p
+        return it, res
+
+    def _solve_ppe(self, p, pairs, surface, corr, dt):
+        nf, L = p.n_fluid, self.L
+        _row_sizes(pairs, nf, self.map_ptr, L.indptr)
+        _prefix(L.indptr)
+        L.reserve(int(L.indptr[-1]))
+        _assemble_ppe(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols,
+                      self.map_w, self.map_off, (0.1 * self.ctx.h_m) ** 2, L.indptr, L.indices,
+                      L.values, self.l_const)
+        _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
+        self.wall_dv[:p.dim] = np.asarray(self.ctx.gravity_m_s2)[:p.dim] * dt
+        _ppe_rhs(pairs, p.mass, p.density, corr, p.velocity, self.wall_dv, nf, 1.0 / dt,
+                 self.l_const, self.c)
+        self.x[:] = p.pressure[:nf]  # warm start
+        return self.ppe_solver.solve(L, self.c, self.x, self.mask, self.p["rtol"],
+                                     self.p["max_iterations"])
 
     def report(self):
         return self._last
