@@ -172,7 +172,7 @@ def test_tank_static_walls_continue_hydrostatic_pressure():
 
 
 @pytest.mark.xfail(strict=True, reason="the ppe scheme's step map grows slowly about rest: "
-                   "1.000039 at 5e-4 s (a position mode), 1.00013 at 3e-3 s (a surface wave)")
+                   "1.000039 at 5e-4 s (a position mode), 1.00015 at 3e-3 s (a surface wave)")
 @pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
 def test_ppe_step_has_no_growing_mode(dt):
     # the consistent pressure Poisson equation is not an orthogonal projection, so nothing

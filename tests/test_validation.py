@@ -271,7 +271,7 @@ def test_block_in_free_fall(tmp_path, over):
 # needs both. Measured on 15 December 2026 (docs/validation.md), each scheme at its own steps:
 # the paper's scheme (dt = 5e-4 s) -6.3 % in period and 23 % of the amplitude lost per period;
 # the default (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface defect does
-# not go away with resolution); the ppe scheme (consistent divergence) +0.6 % and 1 %. The
+# not go away with resolution); the ppe scheme (consistent divergence) +0.7 % and 2 %. The
 # other four are strict xfails: they report themselves once fixed.
 class StandingWave:
     """Test plugin: starts mode 1 of a rectangular tank and records the fluid's centroid."""

@@ -63,8 +63,8 @@ DEFAULT = Scheme(
 
 #: The default's steps with the consistent pressure Poisson equation instead of the orthogonal
 #: projection: the corrected divergence of v** as its source, so a free surface that moves
-#: (waves, a falling block) sees no spurious pressure. Not energy-stable: it gains about 1 % of
-#: the dam break's energy during the collapse and fails at the wall impact (docs/method.md).
+#: (waves, a falling block) sees no spurious pressure. Not energy-stable: the dam break gains
+#: 1.3 % of its energy at the wall impact and its run-up jet leaves the tank (docs/method.md).
 #: rtol 1e-6: at 1e-4 the un-removed divergence gains 3 % of the energy by t = 0.4 s.
 PPE = Scheme(
     steps=DEFAULT.steps,

@@ -185,9 +185,13 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
 @njit(cache=True, parallel=True)
 def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
     """(1/dt) D(v**) - l_const, D the corrected difference divergence
-    sum_j V_j (u_j - u_i) . L_i grad_i W_ij over all neighbours. A boundary particle counts
-    with its velocity plus ``wall_dv`` (g dt): the part of v** that the static walls'
-    hydrostatic pressure removes, so that a fluid at rest has no source."""
+    sum_j V_j (u_j - u_i) . L_i grad_i W_ij over the fluid neighbours, plus the same sum with
+    the plain kernel gradient V_j grad_i W_ij over the boundary neighbours: L_i, built for the
+    fluid's truncated support at a front, turned the floor's vertical kernel gradient into a
+    horizontal source there (the dam break's tip ran at 7 m/s, 1.5x the shallow-water front
+    speed). A boundary particle counts with its velocity plus ``wall_dv`` (g dt): the part of
+    v** that the static walls' hydrostatic pressure removes, so a fluid at rest has no
+    source."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
     for i in prange(nf):
@@ -197,9 +201,12 @@ def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
             j = index[i, n]
             r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
             f = mass[j] / rho[j] * fk[i, n]
-            g0 = f * (c00 * r0 + c01 * r1 + c02 * r2)
-            g1 = f * (c10 * r0 + c11 * r1 + c12 * r2)
-            g2 = f * (c20 * r0 + c21 * r1 + c22 * r2)
+            if j < nf:
+                g0 = f * (c00 * r0 + c01 * r1 + c02 * r2)
+                g1 = f * (c10 * r0 + c11 * r1 + c12 * r2)
+                g2 = f * (c20 * r0 + c21 * r1 + c22 * r2)
+            else:
+                g0, g1, g2 = f * r0, f * r1, f * r2
             extra = 0.0 if j < nf else 1.0
             d0 = vel[j, 0] + extra * wall_dv[0] - vel[i, 0]
             d1 = vel[j, 1] + extra * wall_dv[1] - vel[i, 1] if dim > 1 else 0.0
