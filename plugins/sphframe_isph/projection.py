@@ -17,6 +17,13 @@ the grid-scale penalty's row stacked as one more component of each entry) is ass
 step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the normal equations
 are solved by Jacobi-preconditioned conjugate gradients (:func:`sphframe.linalg.solve_normal`),
 one pass over B per iteration, warm-started from the last pressure.
+
+``formulation = "ppe"`` (the ``ppe`` scheme) solves instead the consistent pressure Poisson
+equation sum_j K_ij (P_i - P_j - G_i(P) . r_ij) = D(v**)_i / dt, with Shao & Lo's K_ij and the
+corrected difference divergence D: zero for a uniform velocity at a free surface too, so waves
+and free fall come out right, but not an orthogonal projection, so it can add energy. Its
+matrix has B's rows with one scalar per entry and is solved by BiCGSTAB
+(:class:`sphframe.linalg.BiCGStabSolver`).
 """
 
 from __future__ import annotations
@@ -313,7 +320,8 @@ class PressureProjection(Operator):
     boundaries' affine maps (tank: ``wall_pressure = "static"``). Solved each step in compiled
     code by Jacobi-preconditioned conjugate gradients on the normal equations, warm-started from
     the last pressure, to the relative residual ``rtol``; a solve that does not reach it within
-    ``max_iterations`` stops the run. See docs/method.md."""
+    ``max_iterations`` stops the run. ``formulation = "ppe"``: the consistent Poisson equation
+    instead (module docstring), by BiCGSTAB. See docs/method.md."""
 
     params = {
         "free_surface_threshold": Param(0.95, "kernel sum / interior value below which a fluid "
@@ -335,10 +343,11 @@ class PressureProjection(Operator):
                              "sum K (P_i - P_j - grad P . r) = D(v**)/dt with the corrected "
                              "divergence (right at a free surface, not energy-stable): "
                              "docs/method.md", str, choices=("orthogonal", "ppe")),
-        "rtol": Param(1e-4, "relative residual |c - A P| / |c| of the normal equations at "
-                            "which conjugate gradients stop", gt=0.0, le=0.1),
-        "max_iterations": Param(5000, "conjugate-gradient iterations at most; more stops the "
-                                      "run", int, ge=1),
+        "rtol": Param(1e-4, "relative residual at which the solver stops: |c - A P| / |c| of "
+                            "the normal equations, or |b - L P| / |b| of the Poisson equation "
+                            "('ppe' needs 1e-6, as the ppe scheme sets)", gt=0.0, le=0.1),
+        "max_iterations": Param(5000, "solver iterations at most; more stops the run", int,
+                                ge=1),
     }
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("pressure", "free_surface")
