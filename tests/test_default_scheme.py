@@ -102,15 +102,18 @@ def test_solver_failure_from_the_command_line_exits_1(tmp_path):
     assert "Traceback" not in r.stderr
 
 
-def test_splash_droplets_move_ballistically_and_keep_the_system_regular(tmp_path):
+@pytest.mark.parametrize("scheme", ["default", "ppe"])
+def test_splash_droplets_move_ballistically_and_keep_the_system_regular(tmp_path, scheme):
     # an isolated particle and a 2 x 2 droplet above the water: too few neighbours for a
-    # pressure, so they are free-surface particles (P = 0) and fall freely
+    # pressure, so they are free-surface particles (P = 0) and fall freely, with either
+    # formulation of the pressure step
     blocks = [{"lo_m": [0.0, 0.0], "hi_m": [0.3, 0.2]},
               {"lo_m": [0.04, 0.32], "hi_m": [0.06, 0.34]},     # one particle
               {"lo_m": [0.18, 0.30], "hi_m": [0.22, 0.34]}]     # a 2 x 2 droplet
     t_end = 0.05
     sim = sphframe.prepare("still_tank", small(tmp_path, **{"fluid.blocks": blocks,
-                                                            "time.end_s": t_end}))
+                                                            "time.end_s": t_end,
+                                                            "scheme.name": scheme}))
     p = sim.particles
     airborne = p.position[: p.n_fluid, 1] > 0.25
     ids = p.id[: p.n_fluid][airborne].copy()

@@ -386,6 +386,8 @@ class PressureProjection(Operator):
             self.L = BlockRows(nf, nf, 1, nf * 24)
             self.ppe_solver = BiCGStabSolver(nf)
             self.l_const = np.zeros(nf)
+            self.gravity = np.zeros(3)
+            self.gravity[:dim] = self.ctx.gravity_m_s2
             self.wall_dv = np.zeros(3)
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
@@ -467,7 +469,7 @@ class PressureProjection(Operator):
                       self.map_w, self.map_off, (0.1 * self.ctx.h_m) ** 2, L.indptr, L.indices,
                       L.values, self.l_const)
         _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
-        self.wall_dv[:p.dim] = np.asarray(self.ctx.gravity_m_s2)[:p.dim] * dt
+        np.multiply(self.gravity, dt, out=self.wall_dv)
         _ppe_rhs(pairs, p.mass, p.density, corr, p.velocity, self.wall_dv, nf, 1.0 / dt,
                  self.l_const, self.c)
         self.x[:] = p.pressure[:nf]  # warm start
