@@ -249,3 +249,24 @@ def test_no_whl_files_in_the_repository():
     assert out.stdout.strip() == ""
     assert "*.whl" in (ROOT / ".gitignore").read_text().split()
 
+
+
+def test_results_do_not_depend_on_the_thread_count(tmp_path):
+    # every sum of the solver is taken per fixed chunk in a fixed order and every other
+    # compiled loop writes per particle, so 1 and 2 threads give the same bits
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    runs = []
+    for threads in (1, 2):
+        res = sphframe.run("dam_break", tf=0.1, threads=threads, out=str(tmp_path / str(threads)),
+                           output__writers=[], output__progress=False)
+        p = res.particles
+        order = np.argsort(p.id)
+        runs.append((res.summary["steps"], p.position[order], p.velocity[order],
+                     p.pressure[order]))
+    (s1, *a), (s2, *b) = runs
+    assert s1 == s2
+    for x, y in zip(a, b):
+        assert np.array_equal(x, y)
