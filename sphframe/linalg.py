@@ -30,22 +30,18 @@ class BlockRows:
     """A block-row sparse matrix (see the module docstring) in arrays that are reused.
 
     ``nr`` row blocks, ``nc`` columns, ``dim`` components per entry; ``capacity`` entries
-    (grown by :meth:`reserve`). After assembly, :meth:`transpose` fills the column-major copy
-    (``t_indptr``, ``t_rows``, ``t_values``) that :func:`solve_normal` gathers from.
+    (grown by :meth:`reserve`). The solvers read it row by row only, so there is no
+    column-major copy to keep.
     """
 
     def __init__(self, nr: int, nc: int, dim: int, capacity: int):
         self.nr, self.nc, self.dim = nr, nc, dim
         self.indptr = np.zeros(nr + 1, dtype=np.int64)
-        self.t_indptr = np.zeros(nc + 1, dtype=np.int64)
-        self._cursor = np.zeros(nc, dtype=np.int64)
         self._alloc(max(int(capacity), 1))
 
     def _alloc(self, cap):
         self.indices = np.zeros(cap, dtype=np.int64)
         self.values = np.zeros((cap, self.dim))
-        self.t_rows = np.zeros(cap, dtype=np.int64)
-        self.t_values = np.zeros((cap, self.dim))
 
     @property
     def capacity(self) -> int:
@@ -55,75 +51,6 @@ class BlockRows:
         """Make room for ``nnz`` entries (grows by 25 % head room; contents are lost)."""
         if nnz > self.capacity:
             self._alloc(int(nnz * 1.25) + 16)
-
-    def transpose(self) -> None:
-        """Fill the column-major copy from the row-major entries."""
-        _transpose(self.indptr, self.indices, self.values, self.nc, self.t_indptr,
-                   self._cursor, self.t_rows, self.t_values)
-
-
-@njit(cache=True)
-def _transpose(indptr, indices, values, nc, t_indptr, cursor, t_rows, t_values):
-    nr = indptr.shape[0] - 1
-    dim = values.shape[1]
-    t_indptr[:] = 0
-    for e in range(indptr[nr]):
-        t_indptr[indices[e] + 1] += 1
-    for c in range(nc):
-        t_indptr[c + 1] += t_indptr[c]
-    for c in range(nc):
-        cursor[c] = t_indptr[c]
-    for r in range(nr):  # rows in order: each column's entries stay sorted by row
-        for e in range(indptr[r], indptr[r + 1]):
-            c = indices[e]
-            s = cursor[c]
-            t_rows[s] = r
-            for k in range(dim):
-                t_values[s, k] = values[e, k]
-            cursor[c] = s + 1
-
-
-@njit(cache=True, parallel=True)
-def block_matvec(indptr, indices, values, x, out):
-    """``out[r] = sum_e values[e] x[indices[e]]`` over row block r (out: (nr, dim))."""
-    nr = indptr.shape[0] - 1
-    dim = values.shape[1]
-    for r in prange(nr):
-        s0 = s1 = s2 = 0.0
-        for e in range(indptr[r], indptr[r + 1]):
-            xc = x[indices[e]]
-            s0 += values[e, 0] * xc
-            if dim > 1:
-                s1 += values[e, 1] * xc
-            if dim > 2:
-                s2 += values[e, 2] * xc
-        out[r, 0] = s0
-        if dim > 1:
-            out[r, 1] = s1
-        if dim > 2:
-            out[r, 2] = s2
-
-
-@njit(cache=True, parallel=True)
-def block_rmatvec(t_indptr, t_rows, t_values, weight, y, mask, out):
-    """``out[c] = mask[c] sum_e weight[r] values[e] . y[r]`` over column c's entries (the
-    weighted transpose product ``B^T W y``; y: (nr, dim))."""
-    nc = t_indptr.shape[0] - 1
-    dim = t_values.shape[1]
-    for c in prange(nc):
-        if mask[c] == 0:
-            out[c] = 0.0
-            continue
-        s = 0.0
-        for e in range(t_indptr[c], t_indptr[c + 1]):
-            r = t_rows[e]
-            d = t_values[e, 0] * y[r, 0]
-            if dim > 1:
-                d += t_values[e, 1] * y[r, 1]
-            if dim > 2:
-                d += t_values[e, 2] * y[r, 2]
-            s += weight[r] * d
-        out[c] = s
 
 
 #: Row chunks of the scatter kernels below: a fixed number, so that every sum is taken in the
@@ -215,8 +142,9 @@ def _scatter_normal(indptr, indices, values, weight, x, lo, hi, buf):
 
 
 @njit(cache=True, parallel=True)
-def _scatter_rhs(indptr, indices, values, weight, y, lo, hi, buf):
-    """buf[k] = chunk k's part of B^T W y (y: (nr, components))."""
+def _scatter_transpose(indptr, indices, values, weight, y, square, lo, hi, buf):
+    """buf[k] = chunk k's part of B^T W y (y: (nr, components)), or with ``square`` of
+    diag(B^T W B) (y unused): the two one-off sums of a solve."""
     nr = indptr.shape[0] - 1
     nk = values.shape[1]
     chunks = lo.shape[0]
@@ -228,25 +156,7 @@ def _scatter_rhs(indptr, indices, values, weight, y, lo, hi, buf):
             for e in range(indptr[r], indptr[r + 1]):
                 d = 0.0
                 for m in range(nk):
-                    d += values[e, m] * y[r, m]
-                buf[k, indices[e]] += w * d
-
-
-@njit(cache=True, parallel=True)
-def _scatter_diagonal(indptr, indices, values, weight, lo, hi, buf):
-    """buf[k] = chunk k's part of diag(B^T W B)."""
-    nr = indptr.shape[0] - 1
-    nk = values.shape[1]
-    chunks = lo.shape[0]
-    for k in prange(chunks):
-        for c in range(lo[k], hi[k]):
-            buf[k, c] = 0.0
-        for r in range(k * nr // chunks, (k + 1) * nr // chunks):
-            w = weight[r]
-            for e in range(indptr[r], indptr[r + 1]):
-                d = 0.0
-                for m in range(nk):
-                    d += values[e, m] * values[e, m]
+                    d += values[e, m] * (values[e, m] if square else y[r, m])
                 buf[k, indices[e]] += w * d
 
 
@@ -312,7 +222,7 @@ def _freeze(x, mask):
 def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo, hi, buf, part,
                 dinv, r, z, p, q):
     _chunk_bands(indptr, indices, c.shape[0], lo.shape[0], lo, hi)
-    _scatter_diagonal(indptr, indices, values, weight, lo, hi, buf)
+    _scatter_transpose(indptr, indices, values, weight, values, True, lo, hi, buf)
     _gather_chunks(lo, hi, buf, mask, dinv, dinv, part)
     _invert_diagonal(dinv, mask)
     _freeze(x, mask)
@@ -371,9 +281,10 @@ class NormalSolver:
         return solve_normal(B, weight, c, x, mask, rtol, max_iter, self)
 
     def rhs(self, B: BlockRows, weight, y, mask, out) -> None:
-        """``out = mask * B^T W y`` (y: (nr, components)) without the transposed copy."""
+        """``out = mask * B^T W y`` (y: (nr, components)), e.g. the right-hand side."""
         _chunk_bands(B.indptr, B.indices, out.shape[0], CHUNKS, self.lo, self.hi)
-        _scatter_rhs(B.indptr, B.indices, B.values, weight, y, self.lo, self.hi, self.buf)
+        _scatter_transpose(B.indptr, B.indices, B.values, weight, y, False, self.lo, self.hi,
+                           self.buf)
         _gather_chunks(self.lo, self.hi, self.buf, mask, out, out, self.part)
 
 

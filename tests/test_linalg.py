@@ -1,12 +1,12 @@
-"""The compiled sparse solver: block-row matrices, their transpose, and conjugate gradients on
-the weighted normal equations, checked against dense numpy least squares."""
+"""The compiled sparse solvers: block-row matrices, conjugate gradients on the weighted normal
+equations and BiCGSTAB, checked against dense numpy."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sphframe.linalg import BlockRows, NormalSolver, block_matvec, block_rmatvec
+from sphframe.linalg import BlockRows, NormalSolver
 
 
 def random_block_rows(rng, nr, nc, dim, per_row=5, empty_cols=()):
@@ -24,33 +24,20 @@ def random_block_rows(rng, nr, nc, dim, per_row=5, empty_cols=()):
             dense[r * dim:(r + 1) * dim, c] += v
             e += 1
     B.indptr[nr] = e
-    B.transpose()
     return B, dense
 
 
 def test_reserve_grows_and_keeps_room():
     B = BlockRows(3, 3, 2, capacity=2)
     B.reserve(100)
-    assert B.capacity >= 100 and B.t_values.shape == (B.capacity, 2)
+    assert B.capacity >= 100 and B.values.shape == (B.capacity, 2)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_matvec_and_weighted_transpose_match_dense(dim):
-    rng = np.random.default_rng(1)
-    B, dense = random_block_rows(rng, 40, 30, dim)
-    x = rng.normal(size=30)
-    y = np.zeros((40, dim))
-    block_matvec(B.indptr, B.indices, B.values, x, y)
-    assert np.allclose(y.ravel(), dense @ x, rtol=1e-13, atol=1e-13)
-    w = rng.uniform(0.5, 2.0, 40)
-    out = np.zeros(30)
-    mask = np.ones(30, dtype=np.int8)
-    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, y, mask, out)
-    assert np.allclose(out, dense.T @ (np.repeat(w, dim) * y.ravel()), rtol=1e-12)
-    # columns stay sorted by row in the transpose (a fixed summation order)
-    for c in range(30):
-        rows = B.t_rows[B.t_indptr[c]:B.t_indptr[c + 1]]
-        assert np.all(np.diff(rows) >= 0)
+def _rhs(B, w, y, mask):
+    """B^T W y through the solver's own scatter (the right-hand side of a test system)."""
+    c = np.zeros(B.nc)
+    NormalSolver(B.nr, B.nc, B.dim).rhs(B, w, y, mask, c)
+    return c
 
 
 @pytest.mark.parametrize("dim", [2, 3, 4])
@@ -86,8 +73,7 @@ def test_column_without_entries_is_frozen_not_singular():
     w = np.ones(nr)
     t = rng.normal(size=(nr, dim))
     mask = np.ones(nc, dtype=np.int8)
-    c = np.zeros(nc)
-    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, t, mask, c)
+    c = _rhs(B, w, t, mask)
     x = np.full(nc, 7.0)
     it, res = NormalSolver(nr, nc, dim).solve(B, w, c, x, mask, 1e-10, 500)
     assert res <= 1e-10 and np.all(np.isfinite(x))
@@ -109,14 +95,13 @@ def test_iteration_cap_reports_the_residual_reached():
     B, _ = random_block_rows(rng, nr, nc, dim, per_row=8)
     w = np.ones(nr)
     mask = np.ones(nc, dtype=np.int8)
-    c = np.zeros(nc)
-    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, rng.normal(size=(nr, dim)), mask, c)
+    c = _rhs(B, w, rng.normal(size=(nr, dim)), mask)
     it, res = NormalSolver(nr, nc, dim).solve(B, w, c, np.zeros(nc), mask, 1e-14, 3)
     assert it == 3 and 1e-14 < res < 1.0
 
 
-@pytest.mark.parametrize("dim", [2, 4])
-def test_right_hand_side_without_the_transpose_matches_dense(dim):
+@pytest.mark.parametrize("dim", [2, 3, 4])
+def test_right_hand_side_matches_dense(dim):
     rng = np.random.default_rng(7)
     nr, nc = 50, 35
     B, dense = random_block_rows(rng, nr, nc, dim, per_row=5)
@@ -141,8 +126,7 @@ def test_solution_does_not_depend_on_the_thread_count():
     B, _ = random_block_rows(rng, nr, nc, dim, per_row=8)
     w = rng.uniform(0.5, 2.0, nr)
     mask = np.ones(nc, dtype=np.int8)
-    c = np.zeros(nc)
-    block_rmatvec(B.t_indptr, B.t_rows, B.t_values, w, rng.normal(size=(nr, dim)), mask, c)
+    c = _rhs(B, w, rng.normal(size=(nr, dim)), mask)
     saved = numba.get_num_threads()
     results = []
     try:

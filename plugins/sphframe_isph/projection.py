@@ -378,22 +378,23 @@ class PressureProjection(Operator):
                                 "is an affine map of the fluid pressure (a tank: "
                                 "wall_pressure = 'static')")
         nf, n, dim = p.n_fluid, p.n, p.dim
-        # one component per gradient direction, one for the grid-scale penalty
-        self.B = BlockRows(nf, nf, dim + 1, nf * 24)
-        self.solver = NormalSolver(nf, nf, dim + 1)
-        self.penalty = np.zeros(nf)
-        if self.p["formulation"] == "ppe":
-            self.L = BlockRows(nf, nf, 1, nf * 24)
+        self.ppe = self.p["formulation"] == "ppe"
+        if self.ppe:  # the Poisson matrix: B's rows, one scalar per entry
+            self.M = BlockRows(nf, nf, 1, nf * 24)
             self.ppe_solver = BiCGStabSolver(nf)
             self.l_const = np.zeros(nf)
             self.gravity = np.zeros(3)
             self.gravity[:dim] = self.ctx.gravity_m_s2
             self.wall_dv = np.zeros(3)
+        else:  # B: one component per gradient direction, one for the grid-scale penalty
+            self.M = BlockRows(nf, nf, dim + 1, nf * 24)
+            self.solver = NormalSolver(nf, nf, dim + 1)
+            self.penalty = np.zeros(nf)
+            self.target = np.zeros((nf, dim + 1))
+            self.g_offset = np.zeros((nf, dim))
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
         self.c = np.zeros(nf)
-        self.target = np.zeros((nf, dim + 1))
-        self.g_offset = np.zeros((nf, dim))
         self.map_ptr = np.zeros(n + 1, dtype=np.int64)
         self.map_off = np.zeros(n)
         self.map_cursor = np.zeros(n, dtype=np.int64)
@@ -429,10 +430,16 @@ class PressureProjection(Operator):
         corr = correction_matrices(p, nbrs, self.p["max_correction_gain"])
         p["free_surface"][:nf] = surface[:nf]
         self._boundary_map(p, nbrs)
-        if self.p["formulation"] == "ppe":
-            it, res = self._solve_ppe(p, pairs, surface, corr, dt)
+        M = self.M  # both matrices have a row per fluid particle: self, fluid, mapped entries
+        _row_sizes(pairs, nf, self.map_ptr, M.indptr)
+        _prefix(M.indptr)
+        M.reserve(int(M.indptr[-1]))
+        _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
+        self.x[:] = p.pressure[:nf]  # warm start (carrying it forward at its rate: 17 % more)
+        if self.ppe:
+            it, res = self._solve_ppe(p, pairs, corr, dt)
         else:
-            it, res = self._solve_orthogonal(p, pairs, surface, corr, dt)
+            it, res = self._solve_orthogonal(p, pairs, corr, dt)
         self._last = (it, res)
         if not res <= self.p["rtol"]:
             raise StepFailed(f"pressure_projection did not converge: relative residual "
@@ -442,37 +449,25 @@ class PressureProjection(Operator):
                         self.map_off, p.pressure)
         return p
 
-    def _solve_orthogonal(self, p, pairs, surface, corr, dt):
-        nf = p.n_fluid
-        B = self.B
-        _row_sizes(pairs, nf, self.map_ptr, B.indptr)
-        _prefix(B.indptr)
-        B.reserve(int(B.indptr[-1]))
+    def _solve_orthogonal(self, p, pairs, corr, dt):
+        nf, B = p.n_fluid, self.M
         _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
         _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
                   self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
-        _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
         weight = p.mass[:nf]
         self.solver.rhs(B, weight, self.target, self.mask, self.c)
-        self.x[:] = p.pressure[:nf]  # warm start (carrying it forward at its rate: 17 % more)
-        it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
-                                    self.p["max_iterations"])
-        return it, res
+        return self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
+                                 self.p["max_iterations"])
 
-    def _solve_ppe(self, p, pairs, surface, corr, dt):
-        nf, L = p.n_fluid, self.L
-        _row_sizes(pairs, nf, self.map_ptr, L.indptr)
-        _prefix(L.indptr)
-        L.reserve(int(L.indptr[-1]))
+    def _solve_ppe(self, p, pairs, corr, dt):
+        nf, L = p.n_fluid, self.M
         _assemble_ppe(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols,
                       self.map_w, self.map_off, (0.1 * self.ctx.h_m) ** 2, L.indptr, L.indices,
                       L.values, self.l_const)
-        _unknowns(surface, pairs[0], self.p["min_neighbours"], nf, self.mask)
         np.multiply(self.gravity, dt, out=self.wall_dv)
         _ppe_rhs(pairs, p.mass, p.density, corr, p.velocity, self.wall_dv, nf, 1.0 / dt,
                  self.l_const, self.c)
-        self.x[:] = p.pressure[:nf]  # warm start
         return self.ppe_solver.solve(L, self.c, self.x, self.mask, self.p["rtol"],
                                      self.p["max_iterations"])
 
