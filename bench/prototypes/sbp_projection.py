@@ -8,20 +8,21 @@ by B' = B + delta, delta the minimum-norm change of the rows that touch the surf
 that
 
 * rows: delta_i annihilates every linear function over its unknown neighbours (rows with no
-  free-surface neighbour), or the linear function n . (r - r_S) that vanishes on the local
-  surface (rows touching it): a tank at rest stays exact;
-* columns (every unknown column those rows reach, except columns next to a wall): the column
-  sum sum_i m_i B'_ik is zero and the trace-free part of sum_i m_i (r_i - r_k) (x) B'_ik is
-  zero, so the projection's divergence B'^T M is exact for uniform and linear velocities.
+  free-surface neighbour), or every linear function that vanishes at r_S, the centroid of the
+  surface particles it touches (rows touching the surface): a tank at rest stays exact;
+* columns (every unknown column those rows reach): the column sum sum_i m_i B'_ik is zero and
+  the trace-free part of sum_i m_i (r_i - r_k) (x) B'_ik is zero, so the projection's
+  divergence B'^T M is exact for uniform and linear velocities; next to a wall only the column
+  sum's component along the wall is zero (the wall may take the flux into it).
 
 The projection stays orthogonal, so it cannot add energy. Measured on 17 December 2026
-(docs/validation.md): a block in free fall is exact (vertical speeds spread 1e-6, |P| < 0.05 Pa;
-the default: 24 %, 5.9 kPa); the standing wave at dx = 0.02 m follows the ppe scheme for its
-first 0.2 s; but next to walls the constraints cannot all be met (relative residual up to 0.57
-in the dam break), and over three periods at dx = 0.04 m the wave is -19.5 % in period and
-loses 65 % of its amplitude per period. scipy direct solves, 0.3-2 s a step.
+(docs/validation.md), dx = 0.04 m unless stated: a block in free fall is exact at dx = 0.02 m
+(vertical speeds spread 1e-6, |P| < 0.05 Pa; the default: 24 %, 5.9 kPa); the still tank stays
+below 2e-8 m/s to 2 s; the standing wave's period is -2.4 % (default +25.2 %), but its
+amplitude grows after 1.5 s; the dam break keeps E <= E0 and 0.71 E0 at 1.5 s (default 0.52).
+scipy direct solves, 0.2-2 s a step.
 
-    python bench/prototypes/sbp_projection.py          # the free-fall check, default vs this
+    python bench/prototypes/sbp_projection.py          # the free-fall check
 
 It patches ``PressureProjection._solve_orthogonal`` and ``PressureCorrection.__call__`` of the
 installed ``sphframe_isph`` plugin for the process that imports it.
@@ -32,12 +33,13 @@ import os
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+import sphframe_isph.projection as pj
 import sphframe_isph.steps as st
 from sphframe_isph.projection import PressureProjection, _penalty_scale, _assemble, _target
 LAM = float(os.environ.get("LAM", "1e-10"))
 TRACEFREE = int(os.environ.get("TRACEFREE", "1"))
 COLTOL = float(os.environ.get("COLTOL", "1e-3"))
-WALLCOLS = int(os.environ.get("WALLCOLS", "0"))
+WALLCOLS = int(os.environ.get("WALLCOLS", "2"))
 STATS = {"steps": 0, "band": 0, "resid": 0.0}
 DV = [None]
 
@@ -72,6 +74,8 @@ def _solve_orthogonal(self, p, pairs, corr, dt):
         J = np.where(valid, idx[:nf], 0)
         has_wall = has_wall | ((J < nf) & valid & has_wall[np.minimum(J, nf - 1)]).any(1)
     band = unk & (np.linalg.norm(cs, axis=1) > COLTOL * scale / self.ctx.dx_m)
+    if WALLCOLS == 2:
+        band &= ~has_wall
     if not WALLCOLS:
         band &= ~has_wall
     kb = np.flatnonzero(band)
@@ -104,23 +108,28 @@ def _solve_orthogonal(self, p, pairs, corr, dt):
         t = nS > 0
         touch[ib[t]] = True
         rbar[ib[t]] = sumpos[t] / nS[t, None]
-        v = rbar[ib] - pos[ib]
-        Vj = p.mass[Jc] / p.density[Jc]
-        kg = -((Vj * pairs[3][ib] * vb)[:, :, None] * pairs[2][ib][:, :, :2]).sum(1)
-        v = np.where(selfS[:, None], kg, v)
+        # the surface normal: the kernel-gradient normals (over all neighbours, walls included)
+        # of the surface particles a row touches, summed
+        Ja = np.where(valid, idx[:nf], 0)
+        Va = p.mass[Ja] / p.density[Ja]
+        kg_all = -((Va * pairs[3][:nf] * valid)[:, :, None] * pairs[2][:nf][:, :, :2]).sum(1)
+        kn = np.linalg.norm(kg_all, axis=1); kn[kn == 0] = 1; kg_all /= kn[:, None]
+        v = (kg_all[np.minimum(Jc, nf - 1)] * isS[:, :, None]).sum(1) + kg_all[ib] * selfS[:, None]
         nv = np.linalg.norm(v, axis=1); nv[nv == 0] = 1
         nrm[ib] = v / nv[:, None]
         full = ~touch[R[ent]]
         dr = pos[C[ent]] - pos[R[ent]]
         fsurf = ((pos[C[ent]] - rbar[R[ent]]) * nrm[R[ent]]).sum(1)
+        ds = pos[C[ent]] - rbar[R[ent]]   # touching rows: every linear function vanishing at r_S
         for a in range(2):
-            for b, wv in enumerate((np.ones(ne), dr[:, 0], dr[:, 1])):
+            for b in range(3):
                 if b == 0:
-                    wv = np.where(full, 1.0, fsurf)
-                    eqr.append(neq + er * 6 + a * 3 + b); eqc.append(np.arange(ne) * 2 + a); eqv.append(wv)
-                else:
                     sel = np.flatnonzero(full)
-                    eqr.append(neq + er[sel] * 6 + a * 3 + b); eqc.append(sel * 2 + a); eqv.append(wv[sel])
+                    wv = np.ones(len(sel))
+                else:
+                    sel = np.arange(ne)
+                    wv = np.where(full, dr[:, b - 1], ds[:, b - 1])
+                eqr.append(neq + er[sel] * 6 + a * 3 + b); eqc.append(sel * 2 + a); eqv.append(wv)
         rhs.append(np.zeros(6 * len(rows_b))); neq += 6 * len(rows_b)
         # column constraints on band columns
         kb = K
@@ -128,10 +137,31 @@ def _solve_orthogonal(self, p, pairs, corr, dt):
         ec = cpos[C[ent]]; okc = ec >= 0
         e_ok = np.flatnonzero(okc); ecc = ec[okc]
         ncons = 5 if TRACEFREE else 2
-        for a in range(2):   # uniform: sum_i m_i delta_ik,a = -cs_k,a
-            eqr.append(neq + ecc * ncons + a); eqc.append(e_ok * 2 + a); eqv.append(m[R[ent[e_ok]]])
+        wcol = has_wall[kb] if WALLCOLS == 2 else np.zeros(len(kb), bool)
+        if WALLCOLS == 2:
+            normal = self.ctx.boundaries.items[0].normal
+            nk = np.zeros((nf, 2))
+            Jw = np.where(valid & (idx[:nf] >= nf), idx[:nf], -1)
+            for q in range(Jw.shape[1]):
+                sel = Jw[:, q] >= 0
+                nk[sel] += normal[Jw[sel, q], :2]
+            nn = np.linalg.norm(nk, axis=1); nn[nn == 0] = 1; nk /= nn[:, None]
+            tk = np.stack([-nk[:, 1], nk[:, 0]], 1)
         rc = np.zeros((len(kb), ncons)); rc[:, 0:2] = -cs[kb]
+        wc_e = wcol[ecc]
+        for a in range(2):   # uniform: sum_i m_i delta_ik,a = -cs_k,a (interior columns)
+            sel = ~wc_e
+            eqr.append(neq + ecc[sel] * ncons + a); eqc.append(e_ok[sel] * 2 + a); eqv.append(m[R[ent[e_ok[sel]]]])
+        if WALLCOLS == 2:  # wall columns: only t . sum_i m_i B'_ik = 0 (flow along the wall)
+            sel = wc_e
+            kk = kb[ecc[sel]]
+            for a in range(2):
+                eqr.append(neq + ecc[sel] * ncons + 0); eqc.append(e_ok[sel] * 2 + a); eqv.append(m[R[ent[e_ok[sel]]]] * tk[kk, a])
+            wk_ = np.flatnonzero(wcol)
+            rc[wk_, 0] = -(tk[kb[wk_]] * cs[kb[wk_]]).sum(1); rc[wk_, 1] = 0.0
         if TRACEFREE:
+            ecc_all, e_ok_all = ecc, e_ok
+            ecc = ecc_all[~wc_e]; e_ok = e_ok_all[~wc_e]
             dd = pos[R[ent[e_ok]]] - pos[C[ent[e_ok]]]
             mm = m[R[ent[e_ok]]]
             # T01 = sum m d0 B1, T10 = sum m d1 B0, T00 - T11 = sum m (d0 B0 - d1 B1)
@@ -141,6 +171,7 @@ def _solve_orthogonal(self, p, pairs, corr, dt):
             eqr.append(neq + ecc * ncons + 4); eqc.append(e_ok * 2 + 1); eqv.append(-mm * dd[:, 1])
             Tk = T[kb]
             rc[:, 2] = -Tk[:, 0, 1]; rc[:, 3] = -Tk[:, 1, 0]; rc[:, 4] = -(Tk[:, 0, 0] - Tk[:, 1, 1])
+            rc[wcol, 2:] = 0.0
         rhs.append(rc.ravel()); neq += ncons * len(kb)
         A = sp.csr_matrix((np.concatenate(eqv), (np.concatenate(eqr), np.concatenate(eqc))), shape=(neq, 2 * ne))
         b = np.concatenate(rhs)
