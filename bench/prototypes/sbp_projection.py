@@ -35,7 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 import sphframe_isph.projection as pj
 import sphframe_isph.steps as st
-from sphframe_isph.projection import PressureProjection, _penalty_scale, _assemble, _target
+from sphframe_isph.projection import PressureProjection
 LAM = float(os.environ.get("LAM", "1e-10"))
 TRACEFREE = int(os.environ.get("TRACEFREE", "1"))
 COLTOL = float(os.environ.get("COLTOL", "1e-3"))
@@ -45,10 +45,7 @@ DV = [None]
 
 def _solve_orthogonal(self, p, pairs, corr, dt):
     nf, B = p.n_fluid, self.M
-    _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
-    _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
-              self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
-    _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
+    self._assemble_orthogonal(p, pairs, corr, dt)
     nnz = B.indptr[-1]
     rows = np.repeat(np.arange(nf), np.diff(B.indptr[:nf + 1]))
     cols = B.indices[:nnz].copy()

@@ -449,12 +449,17 @@ class PressureProjection(Operator):
                         self.map_off, p.pressure)
         return p
 
-    def _solve_orthogonal(self, p, pairs, corr, dt):
+    def _assemble_orthogonal(self, p, pairs, corr, dt):
+        """Fill B (self.M), the boundary offsets' gradient and the target v**/dt - G(offsets)."""
         nf, B = p.n_fluid, self.M
         _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
         _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
                   self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
+
+    def _solve_orthogonal(self, p, pairs, corr, dt):
+        nf, B = p.n_fluid, self.M
+        self._assemble_orthogonal(p, pairs, corr, dt)
         weight = p.mass[:nf]
         self.solver.rhs(B, weight, self.target, self.mask, self.c)
         return self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
