@@ -72,14 +72,19 @@ def main(argv=None) -> int:
                                output__progress=False, tf=args.tf, dx=args.dx, **keys)
         period, decay = wave.period_and_decay()
         t_lin = 2.0 * np.pi / wave.omega
+        solver = res.summary.get("solver", {})
+        iters = "/".join(f"{solver[k]['mean']:.0f}" for k in
+                         ("pressure_projection.iterations", "pressure_projection.sbp_iterations")
+                         if k in solver) or "-"
         rows.append((scheme, res.summary["steps"], period, (period / t_lin - 1.0) * 100.0,
-                     (1.0 - decay) * 100.0, time.perf_counter() - t0))
+                     (1.0 - decay) * 100.0, time.perf_counter() - t0, iters))
         curves[scheme] = (np.array(wave.t), np.array(wave.xc))
     print(f"linear theory: T = {t_lin:.4f} s (dx = {args.dx} m)\n")
-    print("| scheme | steps | period (s) | vs linear theory | amplitude lost per period | wall (s) |")
-    print("|---|---|---|---|---|---|")
-    for s, n, p, e, loss, w in rows:
-        print(f"| {s} | {n} | {p:.4f} | {e:+.1f} % | {loss:.0f} % | {w:.1f} |")
+    print("| scheme | steps | period (s) | vs linear theory | amplitude lost per period | wall (s) "
+          "| mean iterations per step (projection/correction) |")
+    print("|---|---|---|---|---|---|---|")
+    for s, n, p, e, loss, w, it in rows:
+        print(f"| {s} | {n} | {p:.4f} | {e:+.1f} % | {loss:.0f} % | {w:.1f} | {it} |")
 
     import matplotlib
     matplotlib.use("Agg")

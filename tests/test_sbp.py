@@ -22,6 +22,10 @@ from sphframe_isph import sbp
 
 FREE_FALL = {"fluid__blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
              "boundaries__tank__size_m": [1.0, 1.2], "fluid__initial_pressure": "zero"}
+#: the correction's column system solved to the end, all but unregularised: what the
+#: construction itself achieves
+EXACT = {"steps__pressure_projection__surface_correction_regularisation": 1e-9,
+         "steps__pressure_projection__surface_correction_max_iterations": 2000}
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +49,10 @@ def corrections(tmp_path_factory):
     try:
         for name, case, over in (("free_fall", "still_tank", {**FREE_FALL, "tf": 0.05}),
                                  ("dam_break", "dam_break", {"tf": 0.2, "dx": 0.04})):
-            sphframe.run(case, out=str(tmp_path_factory.mktemp(name)), output__writers=[],
-                         output__progress=False, scheme__name="sbp", **over)
-            out[name] = spy.last
+            for setting, extra in (("default", {}), ("exact", EXACT)):
+                sphframe.run(case, out=str(tmp_path_factory.mktemp(name)), output__writers=[],
+                             output__progress=False, scheme__name="sbp", **over, **extra)
+                out[name, setting] = spy.last
     finally:
         sbp.SurfaceCorrection.__call__ = orig
     return out
@@ -59,7 +64,7 @@ def _rows(c):
 
 @pytest.mark.parametrize("name", ["free_fall", "dam_break"])
 def test_rows_keep_their_linear_exactness(corrections, name):
-    c = corrections[name]
+    c = corrections[name, "default"]
     nf, pos, mask = len(c["mask"]), c["pos"], c["mask"].astype(bool)
     rows, cols = _rows(c), c["indices"]
     delta = c["after"][:, :2] - c["before"][:, :2]
@@ -80,7 +85,7 @@ def test_rows_keep_their_linear_exactness(corrections, name):
 
 @pytest.mark.parametrize("name", ["free_fall", "dam_break"])
 def test_only_band_rows_and_columns_change(corrections, name):
-    c = corrections[name]
+    c = corrections[name, "default"]
     inK = c["kidx"][c["indices"]] >= 0
     assert np.array_equal(c["after"][~inK], c["before"][~inK])
     assert np.array_equal(c["after"][:, 2], c["before"][:, 2])   # the penalty rows
@@ -107,23 +112,27 @@ def _column_conditions(c, values):
     return inner, along
 
 
-def test_free_fall_columns_are_summation_by_parts(corrections):
-    c = corrections["free_fall"]
+@pytest.mark.parametrize("name", ["free_fall", "dam_break"])
+def test_columns_are_summation_by_parts_when_solved_to_the_end(corrections, name):
+    # the column conditions can be met everywhere, walls and corners included: solved to the
+    # end, the defect is removed to the solver's tolerance (1e-6 of the defect, relative)
+    c = corrections[name, "exact"]
     inner0, _ = _column_conditions(c, c["before"])
     inner1, along1 = _column_conditions(c, c["after"])
     assert np.abs(inner0).max() > 0.0
-    # the defect is removed to the solver's tolerance (1e-6 of the defect, relative)
     assert np.linalg.norm(inner1) < 1e-5 * np.linalg.norm(inner0)
     assert len(along1) == 0 or np.abs(along1).max() < 1e-5 * np.abs(inner0).max()
 
 
-def test_dam_break_defect_is_reduced(corrections):
-    # walls and the surface meet at the corners: the conditions cannot all be met there, and
-    # the solver stops at its iteration cap. What it removes must still be most of the defect.
-    c = corrections["dam_break"]
+@pytest.mark.parametrize("name, left", [("free_fall", 1e-3), ("dam_break", 2e-2)])
+def test_default_correction_removes_most_of_the_defect(corrections, name, left):
+    # the default's regularisation (1e-5) and its cap of 30 iterations a step, warm-started
+    # from the last step's multipliers, leave a small share: measured 3.4e-4 (free fall,
+    # after 0.05 s) and 7.7e-3 (the dam break at dx = 0.04 m, 0.2 s)
+    c = corrections[name, "default"]
     inner0, _ = _column_conditions(c, c["before"])
     inner1, _ = _column_conditions(c, c["after"])
-    assert np.linalg.norm(inner1) < 0.05 * np.linalg.norm(inner0)
+    assert np.linalg.norm(inner1) < left * np.linalg.norm(inner0)
 
 
 def test_sbp_needs_the_projection_gradient_in_the_correction():
@@ -145,13 +154,13 @@ def test_the_correction_is_reported(tmp_path):
     assert header[-2:] == ["pressure_projection.sbp_iterations",
                            "pressure_projection.sbp_residual"]
     it = res.summary["solver"]["pressure_projection.sbp_iterations"]
-    assert 0 < it["mean"] <= it["max"] <= 200
+    assert 0 < it["mean"] <= it["max"] <= 30
 
 
-# Not strict: the size of the mode depends on round-off, so on the thread count numba gets.
-@pytest.mark.xfail(strict=False, reason="the surface correction lets a mode grow at rest: max "
-                   "|v| 2.2e-5 m/s at 1 s, 5.1e-4 at 2 s, 6.4e-4 at 4 s on 2 threads "
-                   "(1.2e-4 at 2 s on 1 thread); 2.4e-6 at 2 s without the correction")
+# The correction's column system is ill-conditioned where the surface meets a wall; unregularised
+# and restarted from zero each step, its conjugate gradients diverged there (residual 16x
+# the defect) and a mode grew at rest to 5e-4 m/s by 2 s. Regularised and warm-started, a
+# tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
                        output__progress=False, scheme__name="sbp", tf=2.0)

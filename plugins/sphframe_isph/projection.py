@@ -367,10 +367,14 @@ class PressureProjection(Operator):
         "surface_band_tolerance": Param(1e-3, "a column whose sum exceeds this times the "
                                         "interior first moment / dx starts the corrected band",
                                         gt=0.0),
+        "surface_correction_regularisation": Param(
+            1e-5, "weight of the changes' size against the column conditions (relative to "
+            "each column's own scale): keeps the correction's system positive definite where "
+            "a column's conditions cannot all be met, as at a wall", gt=0.0, le=1.0),
         "surface_correction_rtol": Param(1e-6, "relative residual of the correction's column "
                                          "conditions at which its solver stops", gt=0.0,
                                          le=1.0),
-        "surface_correction_max_iterations": Param(200, "the correction's solver iterations "
+        "surface_correction_max_iterations": Param(30, "the correction's solver iterations "
                                                    "at most (fewer leave part of the defect, "
                                                    "never a wrong rest state)", int, ge=0),
         "rtol": Param(1e-4, "relative residual at which the solver stops: |c - A P| / |c| of "
@@ -505,6 +509,7 @@ class PressureProjection(Operator):
         if self.sbp:
             it, res, _ = self.correction(B, pairs, p.mass, p.density, p.position, self.mask,
                                          self.ctx.dx_m, self.p["surface_band_tolerance"],
+                                         self.p["surface_correction_regularisation"],
                                          self.p["surface_correction_rtol"],
                                          self.p["surface_correction_max_iterations"])
             return it, res

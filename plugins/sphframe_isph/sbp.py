@@ -21,7 +21,8 @@ truncates the kernel, so a falling block or a moving wave crest sees a spurious 
 The row conditions are met exactly by construction: ``delta = Pi A^T y``, ``Pi`` the orthogonal
 projector onto each row's admissible changes (a small dense projector per row) and ``A`` the
 column conditions. ``y`` solves ``A Pi A^T y = r`` (``r`` the columns' defects) by conjugate
-gradients with a block-Jacobi preconditioner; a column system that is not solved to the end
+gradients with a block-Jacobi preconditioner, regularised (``lam``, see ``solve_columns``) and
+warm-started from the last step's multipliers; a column system that is not solved to the end
 still leaves a valid gradient (rest stays exact), only a smaller part of the defect removed.
 
 The changed gradient is then the projection's gradient, and ``pressure_correction`` must apply
@@ -245,16 +246,18 @@ def column_index(indptr, indices, kidx, nk, nf, colptr, colent, cursor, erow):
 
 @njit(cache=True, parallel=True)
 def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, cs, tm, rhs,
-                 pinv):
+                 gram, pinv):
     """Each K column's defect (``rhs``: minus its column sum and trace-free moment, or minus
-    the column sum along the wall) and the inverse of its conditions' Gram matrix (``pinv``,
-    the block-Jacobi preconditioner)."""
+    the column sum along the wall), the Gram matrix of its conditions over its entries
+    (``gram``: the diagonal block of A A^T) and its inverse (``pinv``, the block-Jacobi
+    preconditioner)."""
     for q in prange(nk):
         k = klist[q]
         for a in range(NCOL):
             rhs[q, a] = 0.0
             for b in range(NCOL):
                 pinv[q, a, b] = 0.0
+                gram[q, a, b] = 0.0
         if has_wall[k] != 0:
             t0, t1 = tangent[k, 0], tangent[k, 1]
             rhs[q, 0] = -(t0 * cs[k, 0] + t1 * cs[k, 1])
@@ -262,6 +265,7 @@ def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, 
             for s in range(colptr[q], colptr[q + 1]):
                 w = mass[erow[colent[s]]]
                 g += w * w * (t0 * t0 + t1 * t1)
+            gram[q, 0, 0] = g
             pinv[q, 0, 0] = 1.0 / g if g > 0.0 else 0.0
             continue
         rhs[q, 0] = -cs[k, 0]
@@ -281,7 +285,7 @@ def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, 
             s00 += w2 * d0 * d0
             s01 += w2 * d0 * d1
             s11 += w2 * d1 * d1
-        G = pinv[q]  # the Gram matrix, inverted in place below
+        G = gram[q]
         G[0, 0] = s0
         G[0, 3] = G[3, 0] = s2
         G[0, 4] = G[4, 0] = s1
@@ -293,7 +297,10 @@ def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, 
         G[3, 3] = s11
         G[3, 4] = G[4, 3] = s01
         G[4, 4] = s00 + s11
-        _invert_spd(G, NCOL)
+        for a in range(NCOL):
+            for b in range(NCOL):
+                pinv[q, a, b] = G[a, b]
+        _invert_spd(pinv[q], NCOL)
 
 
 @njit(cache=True)
@@ -432,48 +439,85 @@ def _dot(a, b, nk):
 
 
 @njit(cache=True)
+def _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow, mass,
+                 pos, has_wall, tangent, centre, ginv, gram, lam, nf, x, delta, out):
+    """``out = (A Pi A^T + lam G) x``, G the block diagonal of A A^T."""
+    apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre, ginv,
+               nf, x, delta)
+    apply_columns(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, delta, out)
+    for q in range(nk):
+        for a in range(NCOL):
+            s = 0.0
+            for b in range(NCOL):
+                s += gram[q, a, b] * x[q, b]
+            out[q, a] += lam * s
+
+
+@njit(cache=True)
 def solve_columns(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow, mass, pos,
-                  has_wall, tangent, centre, ginv, pinv, rhs, nf, rtol, max_iter, y, r, z, d,
-                  ad, delta):
-    """Conjugate gradients on ``A Pi A^T y = rhs`` from y = 0, block-Jacobi preconditioned;
-    leaves ``delta = Pi A^T y`` for the last y. Returns (iterations, relative residual)."""
+                  has_wall, tangent, centre, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter,
+                  y_last, y, r, z, d, ad, delta):
+    """Conjugate gradients on the regularised ``(A Pi A^T + lam G) y = rhs``, block-Jacobi
+    preconditioned, from the multipliers the same columns had last time (``y_last``, one row
+    per fluid particle, updated here); leaves ``delta = Pi A^T y``. Returns (iterations,
+    relative residual).
+
+    Without ``lam`` the system is nearly singular where the free surface meets a wall:
+    restarted from zero each step, conjugate gradients diverged there in a tank at rest
+    (residual 16 times the defect) and ``delta`` followed round-off, which let a mode grow. With it the system is
+    positive definite (the preconditioned spectrum lies in [lam, 1 + lam]), ``delta`` is a
+    smooth function of the positions, and a defect the rows can reach is removed but for a
+    share of about lam / (its singular value + lam)."""
     for q in range(nk):
         for c in range(NCOL):
-            y[q, c] = 0.0
-            r[q, c] = rhs[q, c]
+            y[q, c] = y_last[klist[q], c]
     b2 = _dot(rhs, rhs, nk)
-    if b2 == 0.0:
-        return 0, 0.0
-    _precondition(pinv, r, z, nk)
+    it = 0
+    res = 0.0
+    if b2 > 0.0:
+        _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow,
+                     mass, pos, has_wall, tangent, centre, ginv, gram, lam, nf, y, delta, ad)
+        for q in range(nk):
+            for c in range(NCOL):
+                r[q, c] = rhs[q, c] - ad[q, c]
+        res = math.sqrt(_dot(r, r, nk) / b2)
+        _precondition(pinv, r, z, nk)
+        for q in range(nk):
+            for c in range(NCOL):
+                d[q, c] = z[q, c]
+        rz = _dot(r, z, nk)
+        while it < max_iter and res > rtol:
+            _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow,
+                         mass, pos, has_wall, tangent, centre, ginv, gram, lam, nf, d, delta,
+                         ad)
+            dad = _dot(d, ad, nk)
+            if not dad > 0.0:
+                break
+            alpha = rz / dad
+            for q in range(nk):
+                for c in range(NCOL):
+                    y[q, c] += alpha * d[q, c]
+                    r[q, c] -= alpha * ad[q, c]
+            it += 1
+            res = math.sqrt(_dot(r, r, nk) / b2)
+            _precondition(pinv, r, z, nk)
+            rz_new = _dot(r, z, nk)
+            beta = rz_new / rz
+            rz = rz_new
+            for q in range(nk):
+                for c in range(NCOL):
+                    d[q, c] = z[q, c] + beta * d[q, c]
+    else:
+        for q in range(nk):
+            for c in range(NCOL):
+                y[q, c] = 0.0
+    for k in range(nf):
+        if kidx[k] < 0:
+            for c in range(NCOL):
+                y_last[k, c] = 0.0
     for q in range(nk):
         for c in range(NCOL):
-            d[q, c] = z[q, c]
-    rz = _dot(r, z, nk)
-    it = 0
-    res = 1.0
-    while it < max_iter:
-        apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre,
-                   ginv, nf, d, delta)
-        apply_columns(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, delta, ad)
-        dad = _dot(d, ad, nk)
-        if not dad > 0.0:
-            break
-        alpha = rz / dad
-        for q in range(nk):
-            for c in range(NCOL):
-                y[q, c] += alpha * d[q, c]
-                r[q, c] -= alpha * ad[q, c]
-        it += 1
-        res = math.sqrt(_dot(r, r, nk) / b2)
-        if res <= rtol:
-            break
-        _precondition(pinv, r, z, nk)
-        rz_new = _dot(r, z, nk)
-        beta = rz_new / rz
-        rz = rz_new
-        for q in range(nk):
-            for c in range(NCOL):
-                d[q, c] = z[q, c] + beta * d[q, c]
+            y_last[klist[q], c] = y[q, c]
     apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre, ginv,
                nf, y, delta)
     return it, res
@@ -511,6 +555,8 @@ class SurfaceCorrection:
         self.centre = np.zeros((nf, 2))
         self.ginv = np.zeros((nf, 3, 3))
         self.pinv = np.zeros((nf, NCOL, NCOL))
+        self.gram = np.zeros((nf, NCOL, NCOL))
+        self.y_last = np.zeros((nf, NCOL))  # each particle's column multipliers, last step
         self.vec = np.zeros((6, nf, NCOL))  # rhs, y, r, z, d, A d
         self._entries(capacity)
         self.last = (0, 0.0, 0)
@@ -520,7 +566,7 @@ class SurfaceCorrection:
         self.erow = np.zeros(cap, dtype=np.int64)
         self.delta = np.zeros((cap, 2))
 
-    def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, rtol, max_iter):
+    def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter):
         """Change B's values in place (see the module docstring). Returns (iterations,
         relative residual of the column conditions, columns changed)."""
         nf = self.nf
@@ -539,12 +585,13 @@ class SurfaceCorrection:
                      self.cursor, self.erow)
         rhs, y, r, z, d, ad = self.vec
         column_setup(self.colptr, self.colent, self.erow, self.klist, nk, mass, pos,
-                     self.has_wall, self.tangent, self.cs, self.tm, rhs, self.pinv)
+                     self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
         it, res = solve_columns(B.indptr, B.indices, self.kidx, self.row_b, self.rtype,
                                 self.klist, nk,
                                 self.colptr, self.colent, self.erow, mass, pos, self.has_wall,
-                                self.tangent, self.centre, self.ginv, self.pinv, rhs, nf,
-                                rtol, max_iter, y, r, z, d, ad, self.delta)
+                                self.tangent, self.centre, self.ginv, self.gram, self.pinv,
+                                rhs, lam, nf, rtol, max_iter, self.y_last, y, r, z, d, ad,
+                                self.delta)
         add_changes(B.indptr, B.indices, self.kidx, self.row_b, nf, self.delta, B.values)
         self.last = (it, res, nk)
         return self.last
