@@ -1,5 +1,5 @@
-"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, the
-``sbp`` scheme): what it guarantees, checked on the gradient of real runs against the
+"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, on in
+the default scheme): what it guarantees, checked on the gradient of real runs against the
 conditions written out here in numpy, independently of the compiled code.
 
 * rows keep the gradient's linear exactness: a row with no free-surface neighbour changes by
@@ -51,7 +51,7 @@ def corrections(tmp_path_factory):
                                  ("dam_break", "dam_break", {"tf": 0.2, "dx": 0.04})):
             for setting, extra in (("default", {}), ("exact", EXACT)):
                 sphframe.run(case, out=str(tmp_path_factory.mktemp(name)), output__writers=[],
-                             output__progress=False, scheme__name="sbp", **over, **extra)
+                             output__progress=False, **over, **extra)
                 out[name, setting] = spy.last
     finally:
         sbp.SurfaceCorrection.__call__ = orig
@@ -137,8 +137,7 @@ def test_default_correction_removes_most_of_the_defect(corrections, name, left):
 
 def test_sbp_needs_the_projection_gradient_in_the_correction():
     with pytest.raises(CaseError, match=r"pressure_correction.gradient.*'projection'"):
-        sphframe.prepare("still_tank", {"scheme.name": "sbp",
-                                        "steps.pressure_correction.gradient": "corrected"})
+        sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "corrected"})
 
 
 def test_projection_gradient_needs_the_projection_step():
@@ -149,7 +148,7 @@ def test_projection_gradient_needs_the_projection_step():
 
 def test_the_correction_is_reported(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, scheme__name="sbp", tf=0.2)
+                       output__progress=False, tf=0.2)
     header = (tmp_path / "run.log").read_text().splitlines()[1].split()
     assert header[-2:] == ["pressure_projection.sbp_iterations",
                            "pressure_projection.sbp_residual"]
@@ -163,6 +162,6 @@ def test_the_correction_is_reported(tmp_path):
 # tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, scheme__name="sbp", tf=2.0)
+                       output__progress=False, tf=2.0)
     p = res.particles
     assert np.abs(p.velocity[:p.n_fluid]).max() < 1e-4 * np.sqrt(9.81 * 0.5)

@@ -327,40 +327,64 @@ def _invert_spd(G, n):
 
 
 @njit(cache=True, parallel=True)
-def apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre, ginv,
-               nf, y, delta):
+def entry_geometry(indptr, indices, kidx, row_b, mass, pos, has_wall, tangent, centre, nf, eq,
+                   ewall, egeo):
+    """Per entry of a changing row, once a step: its K column ``eq[e]`` (-1 outside K), whether
+    that column is next to a wall (``ewall``), and ``egeo[e]`` = (m_i, a, b, u1, u2), with
+    (a, b) = r_i - r_k (the wall's tangent at k for a wall column) and (u1, u2) = r_k - the
+    row's reference point. The solver's passes then read entries in order, with no gathers."""
+    for i in prange(nf):
+        if row_b[i] == 0:
+            continue
+        mi = mass[i]
+        c0, c1 = centre[i, 0], centre[i, 1]
+        for e in range(indptr[i], indptr[i + 1]):
+            k = indices[e]
+            q = kidx[k]
+            eq[e] = q
+            if q < 0:
+                continue
+            if has_wall[k] != 0:
+                ewall[e] = 1
+                egeo[e, 1] = tangent[k, 0]
+                egeo[e, 2] = tangent[k, 1]
+            else:
+                ewall[e] = 0
+                egeo[e, 1] = pos[i, 0] - pos[k, 0]
+                egeo[e, 2] = pos[i, 1] - pos[k, 1]
+            egeo[e, 0] = mi
+            egeo[e, 3] = pos[k, 0] - c0
+            egeo[e, 4] = pos[k, 1] - c1
+
+
+@njit(cache=True, parallel=True)
+def apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, y, delta):
     """``delta = Pi A^T y`` on the changing entries: each entry's share of the column
     conditions' multipliers ``y``, projected row by row onto the changes that keep the row's
     linear exactness."""
     for i in prange(nf):
         if row_b[i] == 0:
             continue
-        mi = mass[i]
         frozen = rtype[i] == ROW_FROZEN
-        c0, c1 = centre[i, 0], centre[i, 1]
         u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
         # F z per component (3 moments each)
         f00 = f01 = f02 = f10 = f11 = f12 = 0.0
         for e in range(indptr[i], indptr[i + 1]):
-            k = indices[e]
-            q = kidx[k]
+            q = eq[e]
             if q < 0:
                 continue
             if frozen:
                 delta[e, 0] = delta[e, 1] = 0.0
                 continue
-            if has_wall[k] != 0:
-                z0 = mi * tangent[k, 0] * y[q, 0]
-                z1 = mi * tangent[k, 1] * y[q, 0]
+            m, a, b, u1, u2 = egeo[e, 0], egeo[e, 1], egeo[e, 2], egeo[e, 3], egeo[e, 4]
+            if ewall[e] != 0:
+                z0 = m * a * y[q, 0]
+                z1 = m * b * y[q, 0]
             else:
-                d0 = pos[i, 0] - pos[k, 0]
-                d1 = pos[i, 1] - pos[k, 1]
-                z0 = mi * (y[q, 0] + d1 * y[q, 3] + d0 * y[q, 4])
-                z1 = mi * (y[q, 1] + d0 * y[q, 2] - d1 * y[q, 4])
+                z0 = m * (y[q, 0] + b * y[q, 3] + a * y[q, 4])
+                z1 = m * (y[q, 1] + a * y[q, 2] - b * y[q, 4])
             delta[e, 0] = z0
             delta[e, 1] = z1
-            u1 = pos[k, 0] - c0
-            u2 = pos[k, 1] - c1
             f00 += u0 * z0
             f01 += u1 * z0
             f02 += u2 * z0
@@ -377,34 +401,26 @@ def apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent
         a11 = g[1, 0] * f10 + g[1, 1] * f11 + g[1, 2] * f12
         a12 = g[2, 0] * f10 + g[2, 1] * f11 + g[2, 2] * f12
         for e in range(indptr[i], indptr[i + 1]):
-            k = indices[e]
-            if kidx[k] < 0:
+            if eq[e] < 0:
                 continue
-            u1 = pos[k, 0] - c0
-            u2 = pos[k, 1] - c1
+            u1, u2 = egeo[e, 3], egeo[e, 4]
             delta[e, 0] -= a00 * u0 + a01 * u1 + a02 * u2
             delta[e, 1] -= a10 * u0 + a11 * u1 + a12 * u2
 
 
 @njit(cache=True, parallel=True)
-def apply_columns(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, delta, out):
+def apply_columns(colptr, colent, klist, nk, has_wall, egeo, delta, out):
     """``out = A delta``: each K column's conditions evaluated on the changes."""
     for q in prange(nk):
-        k = klist[q]
         o0 = o1 = o2 = o3 = o4 = 0.0
-        if has_wall[k] != 0:
-            t0, t1 = tangent[k, 0], tangent[k, 1]
+        if has_wall[klist[q]] != 0:
             for s in range(colptr[q], colptr[q + 1]):
                 e = colent[s]
-                w = mass[erow[e]]
-                o0 += w * (t0 * delta[e, 0] + t1 * delta[e, 1])
+                o0 += egeo[e, 0] * (egeo[e, 1] * delta[e, 0] + egeo[e, 2] * delta[e, 1])
         else:
             for s in range(colptr[q], colptr[q + 1]):
                 e = colent[s]
-                i = erow[e]
-                w = mass[i]
-                d0 = pos[i, 0] - pos[k, 0]
-                d1 = pos[i, 1] - pos[k, 1]
+                w, d0, d1 = egeo[e, 0], egeo[e, 1], egeo[e, 2]
                 x0 = w * delta[e, 0]
                 x1 = w * delta[e, 1]
                 o0 += x0
@@ -419,44 +435,76 @@ def apply_columns(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent,
         out[q, 4] = o4
 
 
-@njit(cache=True)
-def _precondition(pinv, r, z, nk):
-    for q in range(nk):
-        for a in range(NCOL):
-            s = 0.0
-            for b in range(NCOL):
-                s += pinv[q, a, b] * r[q, b]
-            z[q, a] = s
+#: the solver's vector operations run over this many fixed slices of the columns, summed in
+#: order, so that its results do not depend on the thread count
+CHUNKS = 16
 
 
 @njit(cache=True)
-def _dot(a, b, nk):
+def _ordered(part, c):
     s = 0.0
-    for q in range(nk):
-        for c in range(NCOL):
-            s += a[q, c] * b[q, c]
+    for m in range(CHUNKS):
+        s += part[m, c]
     return s
 
 
-@njit(cache=True)
-def _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow, mass,
-                 pos, has_wall, tangent, centre, ginv, gram, lam, nf, x, delta, out):
-    """``out = (A Pi A^T + lam G) x``, G the block diagonal of A A^T."""
-    apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre, ginv,
-               nf, x, delta)
-    apply_columns(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, delta, out)
-    for q in range(nk):
-        for a in range(NCOL):
-            s = 0.0
-            for b in range(NCOL):
-                s += gram[q, a, b] * x[q, b]
-            out[q, a] += lam * s
+@njit(cache=True, parallel=True)
+def _add_regularisation(gram, lam, x, out, nk, part):
+    """``out += lam G x`` per column; returns x . out."""
+    for m in prange(CHUNKS):
+        acc = 0.0
+        for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
+            for a in range(NCOL):
+                s = 0.0
+                for b in range(NCOL):
+                    s += gram[q, a, b] * x[q, b]
+                out[q, a] += lam * s
+                acc += x[q, a] * out[q, a]
+        part[m, 0] = acc
+    return _ordered(part, 0)
+
+
+@njit(cache=True, parallel=True)
+def _update(alpha, d, ad, pinv, y, r, z, nk, part):
+    """``y += alpha d``, ``r -= alpha A d``, ``z = P r``; returns (r . r, r . z)."""
+    for m in prange(CHUNKS):
+        rr = rz = 0.0
+        for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
+            for c in range(NCOL):
+                y[q, c] += alpha * d[q, c]
+                r[q, c] -= alpha * ad[q, c]
+                rr += r[q, c] * r[q, c]
+            for a in range(NCOL):
+                s = 0.0
+                for b in range(NCOL):
+                    s += pinv[q, a, b] * r[q, b]
+                z[q, a] = s
+                rz += r[q, a] * s
+        part[m, 0] = rr
+        part[m, 1] = rz
+    return _ordered(part, 0), _ordered(part, 1)
+
+
+@njit(cache=True, parallel=True)
+def _direction(d, z, beta, nk):
+    for q in prange(nk):
+        for c in range(NCOL):
+            d[q, c] = z[q, c] + beta * d[q, c]
 
 
 @njit(cache=True)
-def solve_columns(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow, mass, pos,
-                  has_wall, tangent, centre, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter,
-                  y_last, y, r, z, d, ad, delta):
+def _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent, has_wall,
+                 ginv, gram, lam, nf, x, delta, out, part):
+    """``out = (A Pi A^T + lam G) x``, G the block diagonal of A A^T; returns x . out."""
+    apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, x, delta)
+    apply_columns(colptr, colent, klist, nk, has_wall, egeo, delta, out)
+    return _add_regularisation(gram, lam, x, out, nk, part)
+
+
+@njit(cache=True)
+def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr, colent,
+                  has_wall, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter, y_last, y, r, z, d,
+                  ad, delta, part):
     """Conjugate gradients on the regularised ``(A Pi A^T + lam G) y = rhs``, block-Jacobi
     preconditioned, from the multipliers the same columns had last time (``y_last``, one row
     per fluid particle, updated here); leaves ``delta = Pi A^T y``. Returns (iterations,
@@ -464,49 +512,41 @@ def solve_columns(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent
 
     Without ``lam`` the system is nearly singular where the free surface meets a wall:
     restarted from zero each step, conjugate gradients diverged there in a tank at rest
-    (residual 16 times the defect) and ``delta`` followed round-off, which let a mode grow. With it the system is
-    positive definite (the preconditioned spectrum lies in [lam, 1 + lam]), ``delta`` is a
-    smooth function of the positions, and a defect the rows can reach is removed but for a
-    share of about lam / (its singular value + lam)."""
+    (residual 16 times the defect) and ``delta`` followed round-off, which let a mode grow.
+    With it the system is positive definite (the preconditioned spectrum lies in
+    [lam, 1 + lam]), ``delta`` is a smooth function of the positions, and a defect the rows
+    can reach is removed but for a share of about lam / (its singular value + lam)."""
+    b2 = 0.0
     for q in range(nk):
         for c in range(NCOL):
             y[q, c] = y_last[klist[q], c]
-    b2 = _dot(rhs, rhs, nk)
+            b2 += rhs[q, c] * rhs[q, c]
     it = 0
     res = 0.0
     if b2 > 0.0:
-        _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow,
-                     mass, pos, has_wall, tangent, centre, ginv, gram, lam, nf, y, delta, ad)
+        _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent,
+                     has_wall, ginv, gram, lam, nf, y, delta, ad, part)
         for q in range(nk):
             for c in range(NCOL):
-                r[q, c] = rhs[q, c] - ad[q, c]
-        res = math.sqrt(_dot(r, r, nk) / b2)
-        _precondition(pinv, r, z, nk)
+                r[q, c] = rhs[q, c]
+                d[q, c] = 0.0
+        # r = rhs - A y and z = P r: _update with alpha = 1 along d = 0
+        rr, rz = _update(1.0, d, ad, pinv, d, r, z, nk, part)
+        res = math.sqrt(rr / b2)
         for q in range(nk):
             for c in range(NCOL):
                 d[q, c] = z[q, c]
-        rz = _dot(r, z, nk)
         while it < max_iter and res > rtol:
-            _regularised(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent, erow,
-                         mass, pos, has_wall, tangent, centre, ginv, gram, lam, nf, d, delta,
-                         ad)
-            dad = _dot(d, ad, nk)
+            dad = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr,
+                               colent, has_wall, ginv, gram, lam, nf, d, delta, ad, part)
             if not dad > 0.0:
                 break
             alpha = rz / dad
-            for q in range(nk):
-                for c in range(NCOL):
-                    y[q, c] += alpha * d[q, c]
-                    r[q, c] -= alpha * ad[q, c]
+            rr, rz_new = _update(alpha, d, ad, pinv, y, r, z, nk, part)
             it += 1
-            res = math.sqrt(_dot(r, r, nk) / b2)
-            _precondition(pinv, r, z, nk)
-            rz_new = _dot(r, z, nk)
-            beta = rz_new / rz
+            res = math.sqrt(rr / b2)
+            _direction(d, z, rz_new / rz, nk)
             rz = rz_new
-            for q in range(nk):
-                for c in range(NCOL):
-                    d[q, c] = z[q, c] + beta * d[q, c]
     else:
         for q in range(nk):
             for c in range(NCOL):
@@ -518,8 +558,7 @@ def solve_columns(indptr, indices, kidx, row_b, rtype, klist, nk, colptr, colent
     for q in range(nk):
         for c in range(NCOL):
             y_last[klist[q], c] = y[q, c]
-    apply_rows(indptr, indices, kidx, row_b, rtype, mass, pos, has_wall, tangent, centre, ginv,
-               nf, y, delta)
+    apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, y, delta)
     return it, res
 
 
@@ -556,6 +595,7 @@ class SurfaceCorrection:
         self.ginv = np.zeros((nf, 3, 3))
         self.pinv = np.zeros((nf, NCOL, NCOL))
         self.gram = np.zeros((nf, NCOL, NCOL))
+        self.part = np.zeros((CHUNKS, 2))
         self.y_last = np.zeros((nf, NCOL))  # each particle's column multipliers, last step
         self.vec = np.zeros((6, nf, NCOL))  # rhs, y, r, z, d, A d
         self._entries(capacity)
@@ -565,6 +605,9 @@ class SurfaceCorrection:
         self.colent = np.zeros(cap, dtype=np.int64)
         self.erow = np.zeros(cap, dtype=np.int64)
         self.delta = np.zeros((cap, 2))
+        self.eq = np.zeros(cap, dtype=np.int64)
+        self.ewall = np.zeros(cap, dtype=np.int8)
+        self.egeo = np.zeros((cap, 5))
 
     def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter):
         """Change B's values in place (see the module docstring). Returns (iterations,
@@ -586,12 +629,13 @@ class SurfaceCorrection:
         rhs, y, r, z, d, ad = self.vec
         column_setup(self.colptr, self.colent, self.erow, self.klist, nk, mass, pos,
                      self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
-        it, res = solve_columns(B.indptr, B.indices, self.kidx, self.row_b, self.rtype,
-                                self.klist, nk,
-                                self.colptr, self.colent, self.erow, mass, pos, self.has_wall,
-                                self.tangent, self.centre, self.ginv, self.gram, self.pinv,
-                                rhs, lam, nf, rtol, max_iter, self.y_last, y, r, z, d, ad,
-                                self.delta)
+        entry_geometry(B.indptr, B.indices, self.kidx, self.row_b, mass, pos, self.has_wall,
+                       self.tangent, self.centre, nf, self.eq, self.ewall, self.egeo)
+        it, res = solve_columns(B.indptr, self.eq, self.ewall, self.egeo, self.kidx, self.row_b,
+                                self.rtype, self.klist, nk, self.colptr, self.colent,
+                                self.has_wall, self.ginv, self.gram, self.pinv, rhs, lam, nf,
+                                rtol, max_iter, self.y_last, y, r, z, d, ad, self.delta,
+                                self.part)
         add_changes(B.indptr, B.indices, self.kidx, self.row_b, nf, self.delta, B.values)
         self.last = (it, res, nk)
         return self.last
