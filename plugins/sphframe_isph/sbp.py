@@ -21,7 +21,7 @@ truncates the kernel, so a falling block or a moving wave crest sees a spurious 
 The row conditions are met exactly by construction: ``delta = Pi A^T y``, ``Pi`` the orthogonal
 projector onto each row's admissible changes (a small dense projector per row) and ``A`` the
 column conditions. ``y`` solves ``A Pi A^T y = r`` (``r`` the columns' defects) by conjugate
-gradients with a block-Jacobi preconditioner, regularised (``lam``, see ``solve_columns``) and
+residuals with a block-Jacobi preconditioner, regularised (``lam``, see ``solve_columns``) and
 warm-started from the last step's multipliers; a column system that is not solved to the end
 still leaves a valid gradient (rest stays exact), only a smaller part of the defect removed.
 
@@ -465,31 +465,44 @@ def _add_regularisation(gram, lam, x, out, nk, part):
 
 
 @njit(cache=True, parallel=True)
-def _update(alpha, d, ad, pinv, y, r, z, nk, part):
-    """``y += alpha d``, ``r -= alpha A d``, ``z = P r``; returns (r . r, r . z)."""
+def _precondition(pinv, r, z, nk, part):
+    """``z = P r`` (P the block-Jacobi preconditioner); returns r . z."""
     for m in prange(CHUNKS):
-        rr = rz = 0.0
+        acc = 0.0
         for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
-            for c in range(NCOL):
-                y[q, c] += alpha * d[q, c]
-                r[q, c] -= alpha * ad[q, c]
-                rr += r[q, c] * r[q, c]
             for a in range(NCOL):
                 s = 0.0
                 for b in range(NCOL):
                     s += pinv[q, a, b] * r[q, b]
                 z[q, a] = s
-                rz += r[q, a] * s
-        part[m, 0] = rr
-        part[m, 1] = rz
-    return _ordered(part, 0), _ordered(part, 1)
+                acc += r[q, a] * s
+        part[m, 0] = acc
+    return _ordered(part, 0)
 
 
 @njit(cache=True, parallel=True)
-def _direction(d, z, beta, nk):
+def _update(alpha, p, ap, pap, y, r, z, nk, part):
+    """``y += alpha p``, ``r -= alpha A p``, ``z -= alpha P A p`` (so z stays P r); returns
+    r . z."""
+    for m in prange(CHUNKS):
+        acc = 0.0
+        for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
+            for c in range(NCOL):
+                y[q, c] += alpha * p[q, c]
+                r[q, c] -= alpha * ap[q, c]
+                z[q, c] -= alpha * pap[q, c]
+                acc += r[q, c] * z[q, c]
+        part[m, 0] = acc
+    return _ordered(part, 0)
+
+
+@njit(cache=True, parallel=True)
+def _directions(p, ap, z, az, beta, nk):
+    """``p = z + beta p`` and, with it, ``A p = A z + beta A p``."""
     for q in prange(nk):
         for c in range(NCOL):
-            d[q, c] = z[q, c] + beta * d[q, c]
+            p[q, c] = z[q, c] + beta * p[q, c]
+            ap[q, c] = az[q, c] + beta * ap[q, c]
 
 
 @njit(cache=True)
@@ -503,50 +516,70 @@ def _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colen
 
 @njit(cache=True)
 def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr, colent,
-                  has_wall, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter, y_last, y, r, z, d,
-                  ad, delta, part):
-    """Conjugate gradients on the regularised ``(A Pi A^T + lam G) y = rhs``, block-Jacobi
-    preconditioned, from the multipliers the same columns had last time (``y_last``, one row
-    per fluid particle, updated here); leaves ``delta = Pi A^T y``. Returns (iterations,
-    relative residual).
+                  has_wall, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter, y_last, vec, delta,
+                  part):
+    """Preconditioned conjugate residuals on the regularised ``(A Pi A^T + lam G) y = rhs``
+    (block-Jacobi P = G^-1), from the multipliers the same columns had last time
+    (``y_last``, one row per fluid particle, updated here) or from zero where those leave a
+    larger residual; leaves ``delta = Pi A^T y``. Returns (iterations, relative residual
+    |r|_P / |rhs|_P).
+
+    Conjugate residuals, not conjugate gradients: they minimise the residual, so the column
+    conditions' defect never ends a step larger than it started. Stopped at their cap on a
+    system this ill-conditioned, conjugate gradients' residual could grow: in the dam break at
+    dx = 0.01 m it reached 2.8 times the defect at t = 0.318 s, a gradient worse than none, and
+    the projection took 13 % of the energy out of the surge in one step.
 
     Without ``lam`` the system is nearly singular where the free surface meets a wall:
-    restarted from zero each step, conjugate gradients diverged there in a tank at rest
-    (residual 16 times the defect) and ``delta`` followed round-off, which let a mode grow.
-    With it the system is positive definite (the preconditioned spectrum lies in
-    [lam, 1 + lam]), ``delta`` is a smooth function of the positions, and a defect the rows
-    can reach is removed but for a share of about lam / (its singular value + lam)."""
-    b2 = 0.0
+    restarted from zero each step, the solve diverged there in a tank at rest and ``delta``
+    followed round-off, which let a mode grow. With it the system is positive definite (the
+    preconditioned spectrum lies in [lam, 1 + lam]), ``delta`` is a smooth function of the
+    positions, and a defect the rows can reach is removed but for a share of about
+    lam / (its singular value + lam)."""
+    y, r, z, p, ap, az, pap = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
     for q in range(nk):
         for c in range(NCOL):
             y[q, c] = y_last[klist[q], c]
-            b2 += rhs[q, c] * rhs[q, c]
+    bb = _precondition(pinv, rhs, pap, nk, part)
     it = 0
     res = 0.0
-    if b2 > 0.0:
+    if bb > 0.0:
         _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent,
-                     has_wall, ginv, gram, lam, nf, y, delta, ad, part)
+                     has_wall, ginv, gram, lam, nf, y, delta, ap, part)
         for q in range(nk):
             for c in range(NCOL):
-                r[q, c] = rhs[q, c]
-                d[q, c] = 0.0
-        # r = rhs - A y and z = P r: _update with alpha = 1 along d = 0
-        rr, rz = _update(1.0, d, ad, pinv, d, r, z, nk, part)
-        res = math.sqrt(rr / b2)
-        for q in range(nk):
-            for c in range(NCOL):
-                d[q, c] = z[q, c]
-        while it < max_iter and res > rtol:
-            dad = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr,
-                               colent, has_wall, ginv, gram, lam, nf, d, delta, ad, part)
-            if not dad > 0.0:
-                break
-            alpha = rz / dad
-            rr, rz_new = _update(alpha, d, ad, pinv, y, r, z, nk, part)
-            it += 1
-            res = math.sqrt(rr / b2)
-            _direction(d, z, rz_new / rz, nk)
-            rz = rz_new
+                r[q, c] = rhs[q, c] - ap[q, c]
+        rz = _precondition(pinv, r, z, nk, part)
+        if not rz <= bb:  # the last multipliers are worse than none: start from zero
+            for q in range(nk):
+                for c in range(NCOL):
+                    y[q, c] = 0.0
+                    r[q, c] = rhs[q, c]
+                    z[q, c] = pap[q, c]
+            rz = bb
+        res = math.sqrt(rz / bb)
+        if res > rtol and max_iter > 0:
+            zaz = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent,
+                               has_wall, ginv, gram, lam, nf, z, delta, az, part)
+            for q in range(nk):
+                for c in range(NCOL):
+                    p[q, c] = z[q, c]
+                    ap[q, c] = az[q, c]
+            while it < max_iter:
+                apap = _precondition(pinv, ap, pap, nk, part)
+                if not (apap > 0.0 and zaz > 0.0):
+                    break
+                alpha = zaz / apap
+                rz = _update(alpha, p, ap, pap, y, r, z, nk, part)
+                it += 1
+                res = math.sqrt(max(rz, 0.0) / bb)
+                if res <= rtol or it >= max_iter:
+                    break
+                zaz_new = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr,
+                                       colent, has_wall, ginv, gram, lam, nf, z, delta, az,
+                                       part)
+                _directions(p, ap, z, az, zaz_new / zaz, nk)
+                zaz = zaz_new
     else:
         for q in range(nk):
             for c in range(NCOL):
@@ -597,7 +630,8 @@ class SurfaceCorrection:
         self.gram = np.zeros((nf, NCOL, NCOL))
         self.part = np.zeros((CHUNKS, 2))
         self.y_last = np.zeros((nf, NCOL))  # each particle's column multipliers, last step
-        self.vec = np.zeros((6, nf, NCOL))  # rhs, y, r, z, d, A d
+        self.rhs = np.zeros((nf, NCOL))
+        self.vec = np.zeros((7, nf, NCOL))  # y, r, z, p, A p, A z, P A p
         self._entries(capacity)
         self.last = (0, 0.0, 0)
 
@@ -626,7 +660,7 @@ class SurfaceCorrection:
                        self.rtype, self.centre, self.ginv)
         column_index(B.indptr, B.indices, self.kidx, nk, nf, self.colptr, self.colent,
                      self.cursor, self.erow)
-        rhs, y, r, z, d, ad = self.vec
+        rhs = self.rhs
         column_setup(self.colptr, self.colent, self.erow, self.klist, nk, mass, pos,
                      self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
         entry_geometry(B.indptr, B.indices, self.kidx, self.row_b, mass, pos, self.has_wall,
@@ -634,7 +668,7 @@ class SurfaceCorrection:
         it, res = solve_columns(B.indptr, self.eq, self.ewall, self.egeo, self.kidx, self.row_b,
                                 self.rtype, self.klist, nk, self.colptr, self.colent,
                                 self.has_wall, self.ginv, self.gram, self.pinv, rhs, lam, nf,
-                                rtol, max_iter, self.y_last, y, r, z, d, ad, self.delta,
+                                rtol, max_iter, self.y_last, self.vec, self.delta,
                                 self.part)
         add_changes(B.indptr, B.indices, self.kidx, self.row_b, nf, self.delta, B.values)
         self.last = (it, res, nk)
