@@ -1,5 +1,5 @@
-"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, on in
-the default scheme): what it guarantees, checked on the gradient of real runs against the
+"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, the
+``sbp`` scheme): what it guarantees, checked on the gradient of real runs against the
 conditions written out here in numpy, independently of the compiled code.
 
 * rows keep the gradient's linear exactness: a row with no free-surface neighbour changes by
@@ -51,7 +51,7 @@ def corrections(tmp_path_factory):
                                  ("dam_break", "dam_break", {"tf": 0.2, "dx": 0.04})):
             for setting, extra in (("default", {}), ("exact", EXACT)):
                 sphframe.run(case, out=str(tmp_path_factory.mktemp(name)), output__writers=[],
-                             output__progress=False, **over, **extra)
+                             output__progress=False, scheme__name="sbp", **over, **extra)
                 out[name, setting] = spy.last
     finally:
         sbp.SurfaceCorrection.__call__ = orig
@@ -127,8 +127,8 @@ def test_columns_are_summation_by_parts_when_solved_to_the_end(corrections, name
 @pytest.mark.parametrize("name, left", [("free_fall", 1e-3), ("dam_break", 2e-2)])
 def test_default_correction_removes_most_of_the_defect(corrections, name, left):
     # the default's regularisation (1e-5) and its cap of 30 iterations a step, warm-started
-    # from the last step's multipliers, leave a small share: measured 3.4e-4 (free fall,
-    # after 0.05 s) and 7.7e-3 (the dam break at dx = 0.04 m, 0.2 s)
+    # from the last step's multipliers, leave a small share: measured 3.5e-4 (free fall,
+    # after 0.05 s) and 4.4e-3 (the dam break at dx = 0.04 m, 0.2 s)
     c = corrections[name, "default"]
     inner0, _ = _column_conditions(c, c["before"])
     inner1, _ = _column_conditions(c, c["after"])
@@ -137,7 +137,8 @@ def test_default_correction_removes_most_of_the_defect(corrections, name, left):
 
 def test_sbp_needs_the_projection_gradient_in_the_correction():
     with pytest.raises(CaseError, match=r"pressure_correction.gradient.*'projection'"):
-        sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "corrected"})
+        sphframe.prepare("still_tank", {"scheme.name": "sbp",
+                                        "steps.pressure_correction.gradient": "corrected"})
 
 
 def test_projection_gradient_needs_the_projection_step():
@@ -148,7 +149,7 @@ def test_projection_gradient_needs_the_projection_step():
 
 def test_the_correction_is_reported(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, tf=0.2)
+                       output__progress=False, scheme__name="sbp", tf=0.2)
     header = (tmp_path / "run.log").read_text().splitlines()[1].split()
     assert header[-2:] == ["pressure_projection.sbp_iterations",
                            "pressure_projection.sbp_residual"]
@@ -162,6 +163,6 @@ def test_the_correction_is_reported(tmp_path):
 # tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, tf=2.0)
+                       output__progress=False, scheme__name="sbp", tf=2.0)
     p = res.particles
     assert np.abs(p.velocity[:p.n_fluid]).max() < 1e-4 * np.sqrt(9.81 * 0.5)

@@ -183,3 +183,15 @@ def test_ppe_step_has_no_growing_mode(dt):
     assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
     growth = np.abs(np.linalg.eigvals(jac)).max()
     assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
+
+
+@pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
+def test_sbp_step_has_no_growing_mode(dt):
+    # the surface correction's gradient is still an orthogonal projection's, and at rest its
+    # warm-started, regularised column solve changes smoothly with the positions: measured
+    # 1 + 3.6e-10 at 5e-4 s and 1 + 7.6e-9 at 3e-3 s (unregularised, a mode grew at rest)
+    jac, sim = step_jacobian(projection_case(), {"scheme.name": "sbp"}, t_rest_s=0.5, dt=dt)
+    p = sim.particles
+    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
+    growth = np.abs(np.linalg.eigvals(jac)).max()
+    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
