@@ -166,3 +166,25 @@ def test_still_tank_stays_at_rest(tmp_path):
                        output__progress=False, scheme__name="sbp", tf=2.0)
     p = res.particles
     assert np.abs(p.velocity[:p.n_fluid]).max() < 1e-4 * np.sqrt(9.81 * 0.5)
+
+
+@pytest.mark.parametrize("film, falls", [(5, True), (0, False)], ids=["film_rule", "no_rule"])
+def test_a_lone_particle_beside_a_wall_falls(tmp_path, film, falls):
+    # One fluid particle beside the left wall, well above the water. The static walls
+    # extrapolate its pressure hydrostatically into the wall particles beside it, which holds
+    # it up: without the film rule it falls at 0.76 g here, and a jet sliding up a wall with
+    # more wall around it climbs out of the tank (the sbp scheme's 3-s dam break at
+    # dx = 0.02 m, 1.4 s). With it (the sbp scheme's 5), it falls freely.
+    blocks = [{"lo_m": [0.0, 0.0], "hi_m": [1.0, 0.5]}, {"lo_m": [0.0, 0.64], "hi_m": [0.02, 0.66]}]
+    t = 0.05
+    res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[], output__progress=False,
+                       scheme__name="sbp", tf=t, fluid__blocks=blocks,
+                       boundaries__tank__film_fluid_neighbours=film)
+    p = res.particles
+    lone = np.flatnonzero(p.position[:p.n_fluid, 1] > 0.55)
+    assert len(lone) == 1
+    vy = p.velocity[lone[0], 1]
+    if falls:
+        assert vy == pytest.approx(-9.81 * t, rel=0.01)
+    else:
+        assert vy > -0.9 * 9.81 * t

@@ -81,14 +81,17 @@ PPE = Scheme(
 #: falling block stays pressure-free and a standing wave has the right period, and the
 #: projection stays orthogonal. Without the defect's damping, particles pair up next to a
 #: moving free surface (grid-scale velocities the projection cannot see); a light smoothing of
-#: the velocity (xsph.velocity_epsilon = 0.01) damps them. Experimental (docs/validation.md).
+#: the velocity (xsph.velocity_epsilon = 0.01) damps them. Without the defect's braking either,
+#: a jet particle sliding up a wall is held up by the static walls' hydrostatic extrapolation
+#: and climbs out of the tank: films of fewer than 5 fluid neighbours give the walls no
+#: pressure (a particle at rest has 7 or more). Experimental (docs/validation.md).
 SBP = Scheme(
     steps=DEFAULT.steps,
     step_params={**DEFAULT.step_params,
                  "pressure_projection": {"surface_correction": True},
                  "pressure_correction": {"gradient": "projection"},
                  "xsph": {"velocity_epsilon": 0.01}},
-    boundary_params=DEFAULT.boundary_params,
+    boundary_params={"tank": {**DEFAULT.boundary_params["tank"], "film_fluid_neighbours": 5}},
     description="the default with a summation-by-parts correction of the gradient at the free "
                 "surface and a light velocity smoothing: free fall exact, wave periods right "
                 "(experimental, docs/method.md)")

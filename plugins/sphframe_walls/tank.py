@@ -73,8 +73,19 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
 
 
 @njit(cache=True)
-def _static_map(pairs, rho, own, n_fluid, g, rows, cols, weights, offset):
-    """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays;
+def _fluid_count(count, index, f, n_fluid):
+    """How many fluid neighbours fluid particle f has."""
+    c = 0
+    for n in range(count[f]):
+        if index[f, n] < n_fluid:
+            c += 1
+    return c
+
+
+@njit(cache=True)
+def _static_map(pairs, rho, own, n_fluid, g, min_fluid, rows, cols, weights, offset):
+    """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays,
+    over the fluid neighbours that have at least ``min_fluid`` fluid neighbours themselves;
     returns the number of entries, or -1 if ``rows`` is too short."""
     count, index, rij, fk, wk, w0 = pairs
     dim = rij.shape[2]
@@ -83,12 +94,13 @@ def _static_map(pairs, rho, own, n_fluid, g, rows, cols, weights, offset):
         w = own[k]
         total = 0.0
         for n in range(count[w]):
-            if index[w, n] < n_fluid:
+            f = index[w, n]
+            if f < n_fluid and _fluid_count(count, index, f, n_fluid) >= min_fluid:
                 total += wk[w, n]
         off = 0.0
         for n in range(count[w]):
             f = index[w, n]
-            if f >= n_fluid:
+            if f >= n_fluid or _fluid_count(count, index, f, n_fluid) < min_fluid:
                 continue
             if m >= rows.shape[0]:
                 return -1
@@ -180,6 +192,13 @@ class Tank(Boundary):
                                      "amplifies more than this (the tip of a thin jet along a "
                                      "wall) extrapolate with the uncorrected gradient; a 3-D "
                                      "corner particle has a gain of about 7", gt=1.0),
+        "film_fluid_neighbours": Param(0, "with wall_pressure = 'static': a fluid particle with "
+                                       "fewer fluid neighbours than this (a film or a droplet "
+                                       "beside a wall) gives the walls neither its pressure nor "
+                                       "its hydrostatic extrapolation, which would hold it up "
+                                       "against gravity; 0 = every fluid neighbour counts. At "
+                                       "rest every particle has more (a corner one 7)", int,
+                                       ge=0),
         "dummy_pressure": Param("copy", "with wall_pressure = 'solved': how a dummy particle's "
                                 "pressure follows its nearest wall particle: 'hydrostatic' adds "
                                 "rho0 g . (r_d - r_w), 'copy' takes it unchanged", str,
@@ -305,7 +324,8 @@ class Tank(Boundary):
             self._grow_map(len(self._own) * pairs[1].shape[1] // 2 + 16)
         while True:  # grows (rarely) when the fluid crowds the walls more than ever before
             m = _static_map(pairs, particles.density, self._own, self.n_fluid, self._g,
-                            self._map_rows, self._map_cols, self._map_w, self._map_offset)
+                            self.p["film_fluid_neighbours"], self._map_rows, self._map_cols,
+                            self._map_w, self._map_offset)
             if m >= 0:
                 break
             self._grow_map(2 * self._map_w.shape[0])
