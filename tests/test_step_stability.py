@@ -171,6 +171,13 @@ def test_tank_static_walls_continue_hydrostatic_pressure():
     assert np.allclose(p.pressure[reached], exact, rtol=1e-12, atol=1e-8)
 
 
+def _rest_and_growth(scheme: str, dt: float):
+    """(max fluid |v| at rest [m/s], largest |eigenvalue| of the step map) of a named scheme."""
+    jac, sim = step_jacobian(projection_case(), {"scheme.name": scheme}, t_rest_s=0.5, dt=dt)
+    p = sim.particles
+    return np.abs(p.velocity[: p.n_fluid]).max(), np.abs(np.linalg.eigvals(jac)).max()
+
+
 @pytest.mark.xfail(strict=True, reason="the ppe scheme's step map grows slowly about rest: "
                    "1.000039 at 5e-4 s (a position mode), 1.00015 at 3e-3 s (a surface wave)")
 @pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
@@ -178,10 +185,8 @@ def test_ppe_step_has_no_growing_mode(dt):
     # the consistent pressure Poisson equation is not an orthogonal projection, so nothing
     # bounds the step map's eigenvalues by 1; the still tank stays below 3e-7 m/s for 60 s
     # all the same (docs/method.md), the growth being far too slow to lift round-off
-    jac, sim = step_jacobian(projection_case(), {"scheme.name": "ppe"}, t_rest_s=0.5, dt=dt)
-    p = sim.particles
-    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
-    growth = np.abs(np.linalg.eigvals(jac)).max()
+    vmax, growth = _rest_and_growth("ppe", dt)
+    assert vmax < 1e-6
     assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
 
 
@@ -190,8 +195,6 @@ def test_sbp_step_has_no_growing_mode(dt):
     # the surface correction's gradient is still an orthogonal projection's, and at rest its
     # warm-started, regularised column solve changes smoothly with the positions: measured
     # 1 + 3.6e-10 at 5e-4 s and 1 + 7.6e-9 at 3e-3 s (unregularised, a mode grew at rest)
-    jac, sim = step_jacobian(projection_case(), {"scheme.name": "sbp"}, t_rest_s=0.5, dt=dt)
-    p = sim.particles
-    assert np.abs(p.velocity[: p.n_fluid]).max() < 1e-6
-    growth = np.abs(np.linalg.eigvals(jac)).max()
+    vmax, growth = _rest_and_growth("sbp", dt)
+    assert vmax < 1e-6
     assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"

@@ -448,6 +448,15 @@ def _ordered(part, c):
     return s
 
 
+@njit(cache=True, inline="always")
+def _block(M, x, q, a):
+    """Row a of column q's 5 x 5 block M[q] applied to x[q]."""
+    s = 0.0
+    for b in range(NCOL):
+        s += M[q, a, b] * x[q, b]
+    return s
+
+
 @njit(cache=True, parallel=True)
 def _add_regularisation(gram, lam, x, out, nk, part):
     """``out += lam G x`` per column; returns x . out."""
@@ -455,10 +464,7 @@ def _add_regularisation(gram, lam, x, out, nk, part):
         acc = 0.0
         for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
             for a in range(NCOL):
-                s = 0.0
-                for b in range(NCOL):
-                    s += gram[q, a, b] * x[q, b]
-                out[q, a] += lam * s
+                out[q, a] += lam * _block(gram, x, q, a)
                 acc += x[q, a] * out[q, a]
         part[m, 0] = acc
     return _ordered(part, 0)
@@ -471,11 +477,8 @@ def _precondition(pinv, r, z, nk, part):
         acc = 0.0
         for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
             for a in range(NCOL):
-                s = 0.0
-                for b in range(NCOL):
-                    s += pinv[q, a, b] * r[q, b]
-                z[q, a] = s
-                acc += r[q, a] * s
+                z[q, a] = _block(pinv, r, q, a)
+                acc += r[q, a] * z[q, a]
         part[m, 0] = acc
     return _ordered(part, 0)
 
