@@ -60,6 +60,17 @@ class Scheme:
     boundary_params: dict = field(default_factory=dict)
     description: str = ""
 
+    def variant(self, description: str, step_params: dict | None = None,
+                boundary_params: dict | None = None) -> "Scheme":
+        """The same steps with some parameter defaults changed: each given step's (or
+        boundary's) table is merged key by key over this scheme's, so a variant names only
+        what it changes."""
+        def merged(base, change):
+            return {**base, **{k: {**base.get(k, {}), **v} for k, v in (change or {}).items()}}
+        return Scheme(steps=self.steps, step_params=merged(self.step_params, step_params),
+                      boundary_params=merged(self.boundary_params, boundary_params),
+                      description=description)
+
 
 class Operator:
     """One step of the time-integration pipeline: ``particles = op(particles, nbrs, dt)``.

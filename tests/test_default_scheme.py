@@ -50,6 +50,18 @@ def test_unknown_scheme_is_a_clear_error():
         sphframe.prepare("still_tank", {"scheme.name": "papr"})
 
 
+def test_a_scheme_variant_changes_only_the_keys_it_names():
+    base = sphframe.Scheme(steps=("a", "b"), step_params={"a": {"x": 1, "y": 2}},
+                           boundary_params={"tank": {"wall": "static"}})
+    v = base.variant("changed", step_params={"a": {"y": 3}, "b": {"z": 4}},
+                     boundary_params={"tank": {"film": 5}})
+    assert v.steps == ("a", "b") and v.description == "changed"
+    assert v.step_params == {"a": {"x": 1, "y": 3}, "b": {"z": 4}}
+    assert v.boundary_params == {"tank": {"wall": "static", "film": 5}}
+    assert base.step_params == {"a": {"x": 1, "y": 2}}  # the base is left as it was
+    assert base.boundary_params == {"tank": {"wall": "static"}}
+
+
 def test_case_file_overrides_the_scheme_defaults():
     case = sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "symmetric",
                                            "scheme.name": "paper"}).case

@@ -66,11 +66,8 @@ DEFAULT = Scheme(
 #: (waves, a falling block) sees no spurious pressure. Not energy-stable: the dam break gains
 #: 1.3 % of its energy at the wall impact and its run-up jet leaves the tank (docs/method.md).
 #: rtol 1e-6: at 1e-4 the un-removed divergence gains 3 % of the energy by t = 0.4 s.
-PPE = Scheme(
-    steps=DEFAULT.steps,
-    step_params={**DEFAULT.step_params,
-                 "pressure_projection": {"formulation": "ppe", "rtol": 1e-6}},
-    boundary_params=DEFAULT.boundary_params,
+PPE = DEFAULT.variant(
+    step_params={"pressure_projection": {"formulation": "ppe", "rtol": 1e-6}},
     description="the default with the consistent pressure Poisson equation: waves and free "
                 "fall right, quiet at rest; not energy-stable, fails at violent wall impacts "
                 "(experimental, docs/method.md)")
@@ -85,13 +82,11 @@ PPE = Scheme(
 #: a jet particle sliding up a wall is held up by the static walls' hydrostatic extrapolation
 #: and climbs out of the tank: films of fewer than 5 fluid neighbours give the walls no
 #: pressure (a particle at rest has 7 or more). Experimental (docs/validation.md).
-SBP = Scheme(
-    steps=DEFAULT.steps,
-    step_params={**DEFAULT.step_params,
-                 "pressure_projection": {"surface_correction": True},
+SBP = DEFAULT.variant(
+    step_params={"pressure_projection": {"surface_correction": True},
                  "pressure_correction": {"gradient": "projection"},
                  "xsph": {"velocity_epsilon": 0.01}},
-    boundary_params={"tank": {**DEFAULT.boundary_params["tank"], "film_fluid_neighbours": 5}},
+    boundary_params={"tank": {"film_fluid_neighbours": 5}},
     description="the default with a summation-by-parts correction of the gradient at the free "
                 "surface and a light velocity smoothing: free fall exact, wave periods right "
                 "(experimental, docs/method.md)")
