@@ -73,13 +73,18 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
 
 
 @njit(cache=True)
-def _fluid_count(count, index, f, n_fluid):
-    """How many fluid neighbours fluid particle f has."""
+def _in_map(count, index, f, n_fluid, min_fluid):
+    """Whether neighbour f of a wall particle enters the static map: a fluid particle with at
+    least ``min_fluid`` fluid neighbours (always, for 0, without counting them)."""
+    if f >= n_fluid:
+        return False
+    if min_fluid == 0:
+        return True
     c = 0
     for n in range(count[f]):
         if index[f, n] < n_fluid:
             c += 1
-    return c
+    return c >= min_fluid
 
 
 @njit(cache=True)
@@ -94,13 +99,12 @@ def _static_map(pairs, rho, own, n_fluid, g, min_fluid, rows, cols, weights, off
         w = own[k]
         total = 0.0
         for n in range(count[w]):
-            f = index[w, n]
-            if f < n_fluid and _fluid_count(count, index, f, n_fluid) >= min_fluid:
+            if _in_map(count, index, index[w, n], n_fluid, min_fluid):
                 total += wk[w, n]
         off = 0.0
         for n in range(count[w]):
             f = index[w, n]
-            if f >= n_fluid or _fluid_count(count, index, f, n_fluid) < min_fluid:
+            if not _in_map(count, index, f, n_fluid, min_fluid):
                 continue
             if m >= rows.shape[0]:
                 return -1
