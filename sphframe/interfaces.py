@@ -173,7 +173,10 @@ class Boundary:
         raise NotImplementedError
 
     def interior(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(lo, hi) [m] of the region fluid may occupy, or None if the boundary encloses none."""
+        """(lo, hi) [m] of the region fluid may occupy, or None if the boundary encloses none.
+
+        A side the boundary leaves open (a tank without a lid) is ``-inf``/``inf``: a jet may
+        leave through it and is not an escape, the run's domain is unbounded there."""
         return None
 
     def setup(self, particles, starts: list[int]) -> None:

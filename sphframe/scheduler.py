@@ -126,7 +126,12 @@ class Simulation:
         self.skin = pc["skin_over_dx"] * dx
         lo, hi = self._domain()
         self.domain = (lo, hi)
-        self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, lo, hi, kernel=kernel)
+        # an open side (inf) is not a bound for the cell grid: it spans the particles at start
+        margin = case["run"]["domain_margin_m"]
+        grid_lo = np.where(np.isfinite(lo), lo, p.position.min(axis=0) - margin)
+        grid_hi = np.where(np.isfinite(hi), hi, p.position.max(axis=0) + margin)
+        self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, grid_lo, grid_hi,
+                                  kernel=kernel)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
         self._reordered = -10 ** 9
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))

@@ -93,3 +93,36 @@ def test_last_good_state_matches_particle_ids_when_particles_were_reordered(tmp_
     a = regular.points[np.argsort(regular.point_data["id"])]
     b = last.points[np.argsort(last.point_data["id"])]
     np.testing.assert_array_equal(a, b)
+
+
+class Launch:
+    """Test plugin: after step 1, lifts the highest fluid particle 0.2 m clear of the surface and
+    throws it straight up at ``speed`` [m/s]; records its height every step."""
+
+    def __init__(self, speed):
+        self.speed, self.i, self.y = speed, None, []
+
+    @sphframe.hookimpl
+    def sphframe_step_end(self, sim):
+        p = sim.particles
+        if sim.step == 1:
+            self.id = int(p["id"][np.argmax(p.position[: p.n_fluid, 1])])
+        i = int(np.flatnonzero(p["id"] == self.id)[0])   # fluid is re-sorted during the run
+        if sim.step == 1:
+            p.position[i, 1] += 0.2
+            p.velocity[i] = (0.0, self.speed)
+        self.y.append(p.position[i, 1])
+
+
+def test_a_splash_over_an_open_tank_is_not_an_escape(tmp_path):
+    # still_tank: water 0.5 m deep in a 0.8 m tall tank without a lid, domain margin 0.5 m. A
+    # droplet launched from 0.675 m up to an apex of 0.675 + v^2 / 2g = 1.71 m passes the old bound
+    # 0.8 + 0.5 m (the run used to stop there), flies for 2 v / g = 0.93 s and falls back in.
+    launch = Launch(speed=4.5)
+    res = sphframe.run("still_tank", plugins=[launch], dx=0.05, tf=1.2, out=str(tmp_path / "r"),
+                       output__writers=[], output__progress=False)
+    assert res.summary["status"] == "completed"
+    y = np.array(launch.y)
+    assert y.max() > 0.8 + 0.5 + 0.3                      # well past the old bound
+    assert y.max() == pytest.approx(y[0] + 4.5 ** 2 / (2 * 9.81), abs=0.005)  # ballistic apex
+    assert y[-1] < 0.55 and res.summary["fluid_outside_walls"] == 0          # back in the water

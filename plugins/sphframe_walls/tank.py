@@ -263,7 +263,13 @@ class Tank(Boundary):
         return out
 
     def interior(self):
-        return self.lo.copy(), self.hi.copy()
+        # Without a lid, and with gravity pulling down, the top is open: a splash that flies
+        # over the walls is ballistic and falls back, not a blow-up. With gravity pointing
+        # anywhere else, fluid far above the rim can never return, and that is an escape.
+        hi = self.hi.copy()
+        if not self.p["closed_top"] and self.ctx.gravity_m_s2[-1] < 0.0:
+            hi[-1] = np.inf
+        return self.lo.copy(), hi
 
     def setup(self, particles, starts):
         grid, layer = self._lattice()
