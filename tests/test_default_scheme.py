@@ -80,15 +80,16 @@ def test_solver_statistics_in_run_log_and_summary(tmp_path):
     lines = (out / "run.log").read_text().splitlines()
     header = lines[1].lstrip("# ").split()
     assert header[:4] == ["step", "t_s", "dt_s", "dt_limit"]
-    assert header[-2:] == ["pressure_projection.iterations", "pressure_projection.residual"]
+    # the projection's solve, then its surface correction's (tests/test_sbp.py)
+    assert header[-4:-2] == ["pressure_projection.iterations", "pressure_projection.residual"]
     rows = [ln.split() for ln in lines if not ln.startswith("#")]
     assert len(rows) == res.summary["steps"]
     rtol = res.case["steps"]["pressure_projection"]["rtol"]
-    assert all(float(r[-1]) <= rtol for r in rows)
+    assert all(float(r[-3]) <= rtol for r in rows)
     summary = json.loads((out / "summary.json").read_text())
     it = summary["solver"]["pressure_projection.iterations"]
-    assert it["max"] == max(float(r[-2]) for r in rows)
-    assert it["mean"] == pytest.approx(np.mean([float(r[-2]) for r in rows]))
+    assert it["max"] == max(float(r[-4]) for r in rows)
+    assert it["mean"] == pytest.approx(np.mean([float(r[-4]) for r in rows]))
 
 
 def test_solve_that_does_not_converge_stops_the_run(tmp_path):
@@ -114,7 +115,7 @@ def test_solver_failure_from_the_command_line_exits_1(tmp_path):
     assert "Traceback" not in r.stderr
 
 
-@pytest.mark.parametrize("scheme", ["default", "ppe", "sbp"])
+@pytest.mark.parametrize("scheme", ["default", "ppe", "projection"])
 def test_splash_droplets_move_ballistically_and_keep_the_system_regular(tmp_path, scheme):
     # an isolated particle and a 2 x 2 droplet above the water: too few neighbours for a
     # pressure, so they are free-surface particles (P = 0) and fall freely, with either

@@ -215,15 +215,23 @@ def test_build_does_not_depend_on_thread_count():
 def test_verlet_reuse_gives_the_same_flow_as_rebuilding_every_step():
     # The scheduler reuses the neighbour table until particles may have crossed the skin; if its
     # criterion ever let a pair inside 2h go missing, the two runs would differ by far more than
-    # round-off (a kernel value near 2h is ~1e-7 of W(0)).
+    # round-off (a kernel value near 2h is ~1e-7 of W(0)). Both solves are converged to the
+    # end: the pair table's order changes the sums' round-off, and the default's surface
+    # correction, capped at 30 iterations a step, carries that on (3.4e-3 m apart after 300
+    # steps; converged, 2e-14 m).
     import math
 
     import sphframe
 
+    converged = {"steps.pressure_projection.rtol": 1e-12,
+                 "steps.pressure_projection.surface_correction_regularisation": 1e-9,
+                 "steps.pressure_projection.surface_correction_rtol": 1e-13,
+                 "steps.pressure_projection.surface_correction_max_iterations": 5000}
     runs = []
     for reuse in (True, False):
         sim = sphframe.prepare("dam_break", {"particles.dx_m": 0.04, "output.writers": [],
-                                             "output.dir": "/tmp/unused", "time.end_s": 0.0})
+                                             "output.dir": "/tmp/unused", "time.end_s": 0.0,
+                                             **converged})
         if not reuse:
             sim.nbrs.max_displacement = lambda pos: math.inf
         for _ in range(300):  # to t = 0.12 s: the column is collapsing fast

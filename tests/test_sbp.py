@@ -1,5 +1,5 @@
-"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, the
-``sbp`` scheme): what it guarantees, checked on the gradient of real runs against the
+"""The summation-by-parts correction of the projection's gradient (sphframe_isph.sbp, part
+of the default scheme): what it guarantees, checked on the gradient of real runs against the
 conditions written out here in numpy, independently of the compiled code.
 
 * rows keep the gradient's linear exactness: a row with no free-surface neighbour changes by
@@ -30,7 +30,7 @@ EXACT = {"steps__pressure_projection__surface_correction_regularisation": 1e-9,
 
 @pytest.fixture(scope="module")
 def corrections(tmp_path_factory):
-    """case -> the last correction of a short sbp run: B before and after, and its context."""
+    """case -> the last correction of a short run: B before and after, and its context."""
     out = {}
     orig = sbp.SurfaceCorrection.__call__
 
@@ -51,7 +51,7 @@ def corrections(tmp_path_factory):
                                  ("dam_break", "dam_break", {"tf": 0.2, "dx": 0.04})):
             for setting, extra in (("default", {}), ("exact", EXACT)):
                 sphframe.run(case, out=str(tmp_path_factory.mktemp(name)), output__writers=[],
-                             output__progress=False, scheme__name="sbp", **over, **extra)
+                             output__progress=False, **over, **extra)
                 out[name, setting] = spy.last
     finally:
         sbp.SurfaceCorrection.__call__ = orig
@@ -137,8 +137,7 @@ def test_default_correction_removes_most_of_the_defect(corrections, name, left):
 
 def test_sbp_needs_the_projection_gradient_in_the_correction():
     with pytest.raises(CaseError, match=r"pressure_correction.gradient.*'projection'"):
-        sphframe.prepare("still_tank", {"scheme.name": "sbp",
-                                        "steps.pressure_correction.gradient": "corrected"})
+        sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "corrected"})
 
 
 def test_projection_gradient_needs_the_projection_step():
@@ -149,7 +148,7 @@ def test_projection_gradient_needs_the_projection_step():
 
 def test_the_correction_is_reported(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, scheme__name="sbp", tf=0.2)
+                       output__progress=False, tf=0.2)
     header = (tmp_path / "run.log").read_text().splitlines()[1].split()
     assert header[-2:] == ["pressure_projection.sbp_iterations",
                            "pressure_projection.sbp_residual"]
@@ -163,7 +162,7 @@ def test_the_correction_is_reported(tmp_path):
 # tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, scheme__name="sbp", tf=2.0)
+                       output__progress=False, tf=2.0)
     p = res.particles
     assert np.abs(p.velocity[:p.n_fluid]).max() < 1e-4 * np.sqrt(9.81 * 0.5)
 
@@ -173,12 +172,12 @@ def test_a_lone_particle_beside_a_wall_falls(tmp_path, film, falls):
     # One fluid particle beside the left wall, well above the water. The static walls
     # extrapolate its pressure hydrostatically into the wall particles beside it, which holds
     # it up: without the film rule it falls at 0.76 g here, and a jet sliding up a wall with
-    # more wall around it climbs out of the tank (the sbp scheme's 3-s dam break at
-    # dx = 0.02 m, 1.4 s). With it (the sbp scheme's 5), it falls freely.
+    # more wall around it climbs out of the tank (the default's 3-s dam break at
+    # dx = 0.02 m, 1.4 s). With it (the default's 5), it falls freely.
     blocks = [{"lo_m": [0.0, 0.0], "hi_m": [1.0, 0.5]}, {"lo_m": [0.0, 0.64], "hi_m": [0.02, 0.66]}]
     t = 0.05
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[], output__progress=False,
-                       scheme__name="sbp", tf=t, fluid__blocks=blocks,
+                       tf=t, fluid__blocks=blocks,
                        boundaries__tank__film_fluid_neighbours=film)
     p = res.particles
     lone = np.flatnonzero(p.position[:p.n_fluid, 1] > 0.55)

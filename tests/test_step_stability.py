@@ -7,7 +7,8 @@ turn and one step is taken. A scheme that keeps water at rest for good has no ei
 Jacobian with modulus above 1.
 
 The default scheme's implicit orthogonal projection has none, at the step it takes at rest
-(``time.dt_max_s``) and at a small one, and it removes gravity at rest exactly in one step. (The
+(``time.dt_max_s``) and at a small one, with its summation-by-parts surface correction and
+without it (the ``projection`` scheme), and it removes gravity at rest exactly in one step. (The
 explicit configuration that was the bundled still tank before it had a corner mode growing by
 1.00069 per step: docs/validation.md.)
 """
@@ -97,10 +98,10 @@ def test_projection_is_at_rest(projection_jacobian):
 
 
 def test_projection_step_has_no_growing_mode(projection_jacobian):
-    # at a small step and at the step the default takes at rest (time.dt_max_s). The largest
-    # eigenvalue is a zig-zag of the rows below the surface that grows at a fixed rate per
-    # second whatever the step: 1.0000008 at 5e-4 s, 1.0000048 at 3e-3 s, 1.000024 at 1e-2 s
-    # (without the grid-scale penalty 1.0000028, 1.0000168, 1.000056), which sets dt_max_s
+    # at a small step and at the step the default takes at rest (time.dt_max_s): measured
+    # 1 + 3.6e-10 at 5e-4 s and 1 + 7.6e-9 at 3e-3 s. At rest the surface correction's
+    # warm-started, regularised column solve changes smoothly with the positions
+    # (unregularised, a mode grew at rest).
     jac, sim = projection_jacobian
     if sim.dt > 5e-4:
         assert sim.dt == sim.case["time"]["dt_max_s"]
@@ -191,10 +192,11 @@ def test_ppe_step_has_no_growing_mode(dt):
 
 
 @pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
-def test_sbp_step_has_no_growing_mode(dt):
-    # the surface correction's gradient is still an orthogonal projection's, and at rest its
-    # warm-started, regularised column solve changes smoothly with the positions: measured
-    # 1 + 3.6e-10 at 5e-4 s and 1 + 7.6e-9 at 3e-3 s (unregularised, a mode grew at rest)
-    vmax, growth = _rest_and_growth("sbp", dt)
+def test_plain_projection_step_has_no_growing_mode(dt):
+    # without the surface correction, the largest eigenvalue is a zig-zag of the rows below
+    # the surface that grows at a fixed rate per second whatever the step: 1.0000008 at
+    # 5e-4 s, 1.0000048 at 3e-3 s, 1.000024 at 1e-2 s (without the grid-scale penalty
+    # 1.0000028, 1.0000168, 1.000056), which sets dt_max_s
+    vmax, growth = _rest_and_growth("projection", dt)
     assert vmax < 1e-6
     assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"

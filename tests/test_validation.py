@@ -66,7 +66,8 @@ def surface_elevation(res, xs):
 
 
 # ---------------------------------------------------------------- still tank
-# The bundled `still_tank` (the default scheme: implicit orthogonal projection, adaptive dt) at
+# The bundled `still_tank` (the default scheme: implicit orthogonal projection with its
+# summation-by-parts free-surface gradient, adaptive dt) at
 # its dx = 0.02 m, to 60 s. P = 0 is imposed on the surface particles' centres y_s, dx/2 below
 # H, so the hydrostatic reference at a particle is rho g (y_s - y).
 @pytest.fixture(scope="module")
@@ -143,19 +144,20 @@ def test_still_tank_paper_scheme_velocity_below_1_percent(still_paper):
 PAPER_MM = {"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 2.5e-4}
 
 
-# The default scheme's front leads the experiment by 13 % at dx = 0.02 m (14.6 % with a small
-# fixed step): that is where the instantaneous release converges (SPlisHSPlasH DFSPH 13.5 % and
-# the paper's scheme 15.3 % at dx = 0.005 m, docs/validation.md), ahead of a 5.7-cm experiment
-# whose gate took time to open. The paper's scheme meets 10 % at this spacing through its
-# start-up lag. Strict xfail: it reports itself if the default meets 10 %.
-DEFAULT_MM = pytest.param({}, id="default", marks=pytest.mark.xfail(
-    strict=True, reason="the default scheme's front converges 13-15 % ahead of Martin & Moyce's "
-    "experiment at dx = 0.02 m, as DFSPH and the paper's scheme do at fine spacing"))
+# The default's summation-by-parts gradient lets the column collapse freely: 8.4 % at
+# dx = 0.02 m (17 December 2026). The plain projection's free-surface defect holds the column
+# back at first and its front then leads the experiment by 13 % (the instantaneous release
+# converges ahead of a 5.7-cm experiment whose gate took time to open: SPlisHSPlasH DFSPH
+# 13.5 % at dx = 0.005 m, docs/validation.md). The paper's scheme meets 10 % at this spacing
+# through its start-up lag.
+PROJECTION_MM = pytest.param({"scheme.name": "projection"}, id="projection",
+                             marks=pytest.mark.xfail(
+    strict=True, reason="the plain projection's front leads Martin & Moyce's experiment by "
+    "13 % at dx = 0.02 m"))
 
 
-# the sbp scheme's summation-by-parts gradient lets the column collapse freely: 8.4 %
-@pytest.mark.parametrize("over", [DEFAULT_MM, pytest.param(PAPER_MM, id="paper"),
-                                  pytest.param({"scheme.name": "sbp"}, id="sbp")])
+@pytest.mark.parametrize("over", [pytest.param({}, id="default"),
+                                  pytest.param(PAPER_MM, id="paper"), PROJECTION_MM])
 def test_martin_moyce_front(tmp_path, over):
     res, rec = _run("martin_moyce", tmp_path, dx=0.02, tf=0.35, **{k.replace(".", "__"): v
                                                                  for k, v in over.items()})
@@ -237,23 +239,23 @@ def test_dam_break_paper_scheme(tmp_path):
 
 # ---------------------------------------------------------------- free fall
 # A 0.4 m x 0.4 m block released in mid-air falls freely: v = -g t everywhere and no pressure
-# (the reference is Newton). The paper's scheme does this exactly. The default scheme's
-# divergence, the adjoint of the corrected gradient, is not zero for a uniform velocity next to
-# a free surface, so its projection builds up +-5 kPa and the block's speeds spread by 25 %
-# after 0.1 s: the same defect holds the dam break's collapsing column back
-# (docs/validation.md). Strict xfail for the default: it reports itself once fixed. The sbp
-# scheme's summation-by-parts correction removes the defect (vertical speeds spread 8e-7).
+# (the reference is Newton). The paper's scheme does this exactly, and so does the default
+# through its summation-by-parts correction (vertical speeds spread 3.5e-4 with the shipped
+# regularisation). The plain projection's divergence, the adjoint of the corrected gradient, is
+# not zero for a uniform velocity next to a free surface, so it builds up +-5 kPa and the
+# block's speeds spread by 25 % after 0.1 s: the same defect holds a collapsing column back
+# (docs/validation.md). Strict xfail: it reports itself if fixed.
 FREE_FALL = {"fluid.blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
              "boundaries.tank.size_m": [1.0, 1.2], "fluid.initial_pressure": "zero"}
 
 
 @pytest.mark.parametrize("over", [
-    pytest.param({}, id="default", marks=pytest.mark.xfail(
-        strict=True, reason="the default scheme's projection is not consistent for a uniform "
-        "velocity at a free surface: a falling block builds up pressure")),
+    pytest.param({}, id="default"),
     pytest.param({"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 5e-4}, id="paper"),
     pytest.param({"scheme.name": "ppe"}, id="ppe"),
-    pytest.param({"scheme.name": "sbp"}, id="sbp")])
+    pytest.param({"scheme.name": "projection"}, id="projection", marks=pytest.mark.xfail(
+        strict=True, reason="the plain projection is not consistent for a uniform velocity at "
+        "a free surface: a falling block builds up pressure"))])
 def test_block_in_free_fall(tmp_path, over):
     t = 0.1
     res, _ = _run("still_tank", tmp_path, tf=t, **{k.replace(".", "__"): v
@@ -274,10 +276,10 @@ def test_block_in_free_fall(tmp_path, over):
 # next (water's viscous damping takes about 1e-4 per period here). The wave flume (issue #11)
 # needs both. Measured on 15 December 2026 (docs/validation.md), each scheme at its own steps:
 # the paper's scheme (dt = 5e-4 s) -6.3 % in period and 23 % of the amplitude lost per period;
-# the default (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface defect does
-# not go away with resolution); the ppe scheme (consistent divergence) +0.7 % and 2 %; the sbp
-# scheme (17 December) +3.0 % and 1 %. The other four are strict xfails: they report themselves
-# once fixed.
+# the plain projection (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface
+# defect does not go away with resolution); the ppe scheme (consistent divergence) +0.7 % and
+# 2 %; the default, with its summation-by-parts correction (17 December), +3.0 % and 1 %. The
+# other four are strict xfails: they report themselves once fixed.
 class StandingWave:
     """Test plugin: starts mode 1 of a rectangular tank and records the fluid's centroid."""
 
@@ -324,7 +326,7 @@ def standing_wave(tmp_path_factory):
             case = "still_tank_paper" if scheme == "paper" else "still_tank"
             sphframe.run(case, plugins=[wave], out=str(tmp_path_factory.mktemp(scheme)),
                          output__writers=[], output__progress=False, tf=4.5,
-                         **({"scheme__name": scheme} if scheme in ("ppe", "sbp") else {}))
+                         **({} if scheme in ("default", "paper") else {"scheme__name": scheme}))
             waves[scheme] = wave
         return waves[scheme]
 
@@ -332,12 +334,12 @@ def standing_wave(tmp_path_factory):
 
 
 @pytest.mark.parametrize("scheme", [
-    pytest.param("default", marks=pytest.mark.xfail(
-        strict=True, reason="the default scheme's free-surface defect slows the wave: period "
+    "default", "ppe",
+    pytest.param("projection", marks=pytest.mark.xfail(
+        strict=True, reason="the plain projection's free-surface defect slows the wave: period "
         "+22 % at dx = 0.02 m")),
     pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m")),
-    "ppe", "sbp"])
+        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m"))])
 def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
     wave = standing_wave(scheme)
     period, _ = wave.period_and_decay()
@@ -345,11 +347,11 @@ def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
 
 
 @pytest.mark.parametrize("scheme", [
-    pytest.param("default", marks=pytest.mark.xfail(
-        strict=True, reason="the default scheme loses 43 % of the amplitude per period")),
+    "default", "ppe",
+    pytest.param("projection", marks=pytest.mark.xfail(
+        strict=True, reason="the plain projection loses 43 % of the amplitude per period")),
     pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period")),
-    "ppe", "sbp"])
+        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period"))])
 def test_standing_wave_keeps_its_amplitude(standing_wave, scheme):
     _, decay = standing_wave(scheme).period_and_decay()
     assert decay > 0.9

@@ -39,15 +39,17 @@ PAPER = Scheme(
     description="the paper's scheme as published: explicit pressure (Eq. 17), symmetric "
                 "gradient, walls solved (use with time.step = 'fixed')")
 
-#: sphframe's default: the same three steps with the pressure from an implicit orthogonal
-#: projection (docs/method.md), the corrected gradient it is the adjoint of, walls that
-#: extrapolate the fluid pressure hydrostatically, and particle shifting. Viscosity acts on
-#: v^n before the body force: acting on v^n + g dt, the no-slip walls would shear the g dt
-#: that the projection removes again, a rotational residue that made a tank at rest drift
-#: by 5e-5 m/s per second at dt = 0.01 s (1.7e-8 m/s after 4 s in this order). No
-#: continuity step: the projection needs no rho*, and volumes m/rho* that follow the
-#: velocity feed a position mode growing by 0.28 % per step at dt = 0.01 s (0.03 % without).
-DEFAULT = Scheme(
+#: The plain projection (sphframe's default until 17 December 2026): the paper's three steps
+#: with the pressure from an implicit orthogonal projection (docs/method.md), the corrected
+#: gradient it is the adjoint of, walls that extrapolate the fluid pressure hydrostatically,
+#: and particle shifting. Viscosity acts on v^n before the body force: acting on v^n + g dt,
+#: the no-slip walls would shear the g dt that the projection removes again, a rotational
+#: residue that made a tank at rest drift by 5e-5 m/s per second at dt = 0.01 s (1.7e-8 m/s
+#: after 4 s in this order). No continuity step: the projection needs no rho*, and volumes
+#: m/rho* that follow the velocity feed a position mode growing by 0.28 % per step at
+#: dt = 0.01 s (0.03 % without). Its divergence is not exact at a free surface: it holds a
+#: collapsing column back and damps waves.
+PROJECTION = Scheme(
     steps=("viscosity", "body_force", "move_intermediate", "pressure_projection",
            "pressure_correction", "xsph", "move_final", "shifting"),
     step_params={
@@ -56,40 +58,42 @@ DEFAULT = Scheme(
         "shifting": {"u_min_m_s": 0.0, "near_surface": "tangential"},
     },
     boundary_params={"tank": {"wall_pressure": "static"}},
-    description="implicit orthogonal pressure projection (compiled CG), corrected gradient, "
-                "static wall pressure, shifting, adaptive dt: quiet at rest; holds a collapsing "
-                "free surface back (docs/method.md)")
+    description="the default without its surface correction: implicit orthogonal projection, "
+                "corrected gradient, static walls, shifting: quiet at rest; holds a collapsing "
+                "free surface back and damps waves (docs/method.md)")
 
 
-#: The default's steps with the consistent pressure Poisson equation instead of the orthogonal
-#: projection: the corrected divergence of v** as its source, so a free surface that moves
-#: (waves, a falling block) sees no spurious pressure. Not energy-stable: the dam break gains
-#: 1.3 % of its energy at the wall impact and its run-up jet leaves the tank (docs/method.md).
-#: rtol 1e-6: at 1e-4 the un-removed divergence gains 3 % of the energy by t = 0.4 s.
-PPE = DEFAULT.variant(
-    step_params={"pressure_projection": {"formulation": "ppe", "rtol": 1e-6}},
-    description="the default with the consistent pressure Poisson equation: waves and free "
-                "fall right, quiet at rest; not energy-stable, fails at violent wall impacts "
-                "(experimental, docs/method.md)")
-
-
-#: The default with the summation-by-parts correction of the projection's gradient next to the
-#: free surface (sbp.py): the divergence is exact for uniform and linear velocities there, so a
-#: falling block stays pressure-free and a standing wave has the right period, and the
-#: projection stays orthogonal. Without the defect's damping, particles pair up next to a
-#: moving free surface (grid-scale velocities the projection cannot see); a light smoothing of
-#: the velocity (xsph.velocity_epsilon = 0.01) damps them. Without the defect's braking either,
-#: a jet particle sliding up a wall is held up by the static walls' hydrostatic extrapolation
-#: and climbs out of the tank: films of fewer than 5 fluid neighbours give the walls no
-#: pressure (a particle at rest has 7 or more). Experimental (docs/validation.md).
-SBP = DEFAULT.variant(
+#: sphframe's default: the plain projection with the summation-by-parts correction of its
+#: gradient next to the free surface (sbp.py): the divergence is exact for uniform and linear
+#: velocities there, so a falling block stays pressure-free, a standing wave has the right
+#: period and a collapsing column is not held back, and the projection stays orthogonal.
+#: Without the defect's damping, particles pair up next to a moving free surface (grid-scale
+#: velocities the projection cannot see); a light smoothing of the velocity
+#: (xsph.velocity_epsilon = 0.01) damps them. Without the defect's braking either, a jet
+#: particle sliding up a wall is held up by the static walls' hydrostatic extrapolation and
+#: climbs too high: films of fewer than 5 fluid neighbours give the walls no pressure (a
+#: particle at rest has 7 or more).
+DEFAULT = PROJECTION.variant(
     step_params={"pressure_projection": {"surface_correction": True},
                  "pressure_correction": {"gradient": "projection"},
                  "xsph": {"velocity_epsilon": 0.01}},
     boundary_params={"tank": {"film_fluid_neighbours": 5}},
-    description="the default with a summation-by-parts correction of the gradient at the free "
-                "surface and a light velocity smoothing: free fall exact, wave periods right "
-                "(experimental, docs/method.md)")
+    description="implicit orthogonal projection (compiled Krylov) with a summation-by-parts "
+                "gradient at the free surface, static walls, shifting, adaptive dt: quiet at "
+                "rest, free fall exact, waves and collapses right (docs/method.md)")
+
+
+#: The plain projection's steps with the consistent pressure Poisson equation instead of the
+#: orthogonal projection: the corrected divergence of v** as its source, so a free surface
+#: that moves (waves, a falling block) sees no spurious pressure. Not energy-stable: the dam
+#: break gains 1.3 % of its energy at the wall impact and its run-up jet leaves the tank
+#: (docs/method.md).
+#: rtol 1e-6: at 1e-4 the un-removed divergence gains 3 % of the energy by t = 0.4 s.
+PPE = PROJECTION.variant(
+    step_params={"pressure_projection": {"formulation": "ppe", "rtol": 1e-6}},
+    description="the plain projection with the consistent pressure Poisson equation: waves "
+                "and free fall right, quiet at rest; not energy-stable, fails at violent wall "
+                "impacts (experimental, docs/method.md)")
 
 
 @hookimpl
@@ -97,7 +101,7 @@ def sphframe_register_schemes(registry):
     registry.add("default", DEFAULT, DEFAULT.description)
     registry.add("paper", PAPER, PAPER.description)
     registry.add("ppe", PPE, PPE.description)
-    registry.add("sbp", SBP, SBP.description)
+    registry.add("projection", PROJECTION, PROJECTION.description)
 
 
 @hookimpl
