@@ -1,6 +1,6 @@
 """Benchmarks of the default scheme (implicit projection, adaptive dt). Never part of the tests.
 
-    python bench/bench_default.py scaling [--steps 30]    # time and iterations per step vs N
+    python bench/bench_default.py scaling [--steps 30] [--scheme projection]   # vs N
     python bench/bench_default.py coldstart               # empty numba cache -> first step
     python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
     python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
@@ -78,22 +78,27 @@ def scaling(args):
     with tempfile.TemporaryDirectory() as tmp:
         for dx in args.dx or [0.04, 0.02, 0.01, 0.007, 0.005, 0.004]:
             r = child(base(tmp, **{"particles.dx_m": dx, "run.max_steps": args.steps + 10,
-                                   "time.end_s": 10.0, "_warmup_steps": 0}))
+                                   "time.end_s": 10.0, "_warmup_steps": 0,
+                                   "scheme.name": args.scheme}))
             per_step = (r["stepping_s"] - r["first_step_s"]) / (r["steps"] - 1)
             it = r["solver"]["pressure_projection.iterations"]["mean"]
+            sbp = r["solver"].get("pressure_projection.sbp_iterations", {"mean": 0.0})["mean"]
             rows.append({"dx_m": dx, "particles": r["particles"], "steps": r["steps"],
                          "s_per_step": per_step, "iterations_mean": it,
+                         "correction_iterations_mean": sbp,
                          "ms_per_iteration": 1e3 * per_step / max(it, 1),
                          "cpu_steal_pct": r["cpu_steal_pct"]})
             print(f"dx {dx}: {r['particles']} particles, {1e3 * per_step:.1f} ms/step, "
-                  f"{it:.0f} iterations, steal {r['cpu_steal_pct']:.0f} %", flush=True)
+                  f"{it:.0f} projection and {sbp:.0f} correction iterations, "
+                  f"steal {r['cpu_steal_pct']:.0f} %", flush=True)
     n = np.array([r["particles"] for r in rows], float)
     t = np.array([r["s_per_step"] for r in rows])
     k = np.array([r["iterations_mean"] for r in rows])
     p = np.polyfit(np.log(n), np.log(t), 1)[0]
     q = np.polyfit(np.log(n), np.log(k), 1)[0]
     print(f"time per step ~ N^{p:.2f}, iterations ~ N^{q:.2f}")
-    save("scaling", {"rows": rows, "time_exponent": p, "iteration_exponent": q})
+    save("scaling" if args.scheme == "default" else f"scaling_{args.scheme}",
+         {"scheme": args.scheme, "rows": rows, "time_exponent": p, "iteration_exponent": q})
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -103,12 +108,16 @@ def scaling(args):
     ax[0].set_xlabel("particles")
     ax[0].set_ylabel("time per step [ms]")
     ax[0].legend()
-    ax[1].semilogx(n, k, "s-")
+    ax[1].semilogx(n, k, "s-", label="projection")
+    ax[1].semilogx(n, [r["correction_iterations_mean"] for r in rows], "^-",
+                   label="surface correction")
     ax[1].set_xlabel("particles")
-    ax[1].set_ylabel("CG iterations per step")
-    fig.suptitle(f"default scheme, dam break, first {args.steps} steps, 2 threads")
+    ax[1].set_ylabel("iterations per step")
+    ax[1].legend()
+    fig.suptitle(f"{args.scheme} scheme, dam break, first {args.steps} steps, 2 threads")
     fig.tight_layout()
-    fig.savefig(HERE.parent / "docs" / "img" / "scaling.png", dpi=110)
+    name = "scaling.png" if args.scheme == "default" else f"scaling_{args.scheme}.png"
+    fig.savefig(HERE.parent / "docs" / "img" / name, dpi=110)
 
 
 def coldstart(args):
@@ -168,6 +177,7 @@ def main():
     s = sub.add_parser("scaling")
     s.add_argument("--steps", type=int, default=30)
     s.add_argument("--dx", type=float, nargs="*")
+    s.add_argument("--scheme", default="default", help="a registered scheme name")
     sub.add_parser("coldstart")
     s = sub.add_parser("shared")
     s.add_argument("--steps", type=int, default=1000)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Side by side, same machine, same run: sphframe (default scheme, and the paper's scheme) and
+# Side by side, same machine, same run: sphframe (the default scheme, the plain projection
+# without its surface correction, and the paper's scheme) and
 # SPlisHSPlasH 2.19 DFSPH (PyPI wheel) on the paper's dam break (1.2 m x 0.6 m column in a
 # 3.22 m tank) to t = 1.5 s on 2 threads, at spacing DX (default 0.01 m; DFSPH's particle
 # radius is DX/2). Wall clock includes set-up; CPU steal is printed for each run. Installs the
@@ -25,6 +26,12 @@ read -r s0 t0 < <(steal)
 /usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx "$DX" --tf 1.5 --threads 2 \
     --out "$out/default" --set 'output.writers=[]' --set output.progress=false
 report_steal "$s0" "$t0"
+echo "== sphframe, the plain projection (scheme.name = projection), dx = $DX m"
+read -r s0 t0 < <(steal)
+/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx "$DX" --tf 1.5 --threads 2 \
+    --out "$out/projection" --set 'output.writers=[]' --set output.progress=false \
+    --set scheme.name=projection
+report_steal "$s0" "$t0"
 echo "== sphframe, the paper's scheme, dt = 4e-4 s, dx = $DX m"
 read -r s0 t0 < <(steal)
 /usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break_paper --dx "$DX" --tf 1.5 --threads 2 \
@@ -39,10 +46,12 @@ LD_PRELOAD=/lib/x86_64-linux-gnu/libGLdispatch.so.0 /usr/bin/time -f "wall %e s,
 report_steal "$s0" "$t0"
 python3 - "$out" <<'PY'
 import json, sys
-for k in ("default", "paper"):
+for k in ("default", "projection", "paper"):
     s = json.load(open(f"{sys.argv[1]}/{k}/summary.json"))
     it = s["solver"].get("pressure_projection.iterations", {})
+    sbp = s["solver"].get("pressure_projection.sbp_iterations", {})
     print(f"sphframe {k}: {s['particles']} particles, {s['steps']} steps, stepping {s['stepping_s']:.1f} s, "
           f"set-up {s['setup_s']:.1f} s, first step {s['first_step_s']:.2f} s"
-          + (f", CG iterations mean {it['mean']:.0f} max {it['max']:.0f}" if it else ""))
+          + (f", CG iterations mean {it['mean']:.0f} max {it['max']:.0f}" if it else "")
+          + (f", correction iterations mean {sbp['mean']:.0f}" if sbp else ""))
 PY

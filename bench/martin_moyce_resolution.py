@@ -2,13 +2,14 @@
 
 The issue's figure is the mean relative error of Z(T) against Martin & Moyce (1952), a = 2.25 in,
 over the reference points with 0.5 <= T <= 2.5 (T = t sqrt(2g/a), Z = x_front/a). This script
-runs the bundled ``martin_moyce`` case to t = 0.34 s (T = 2.75) at several particle spacings
-(dt = 0.025 dx s/m, the case's 2.5e-4 s at dx = 0.01 m) and, when the peer is installed, the same
+runs the bundled ``martin_moyce`` case to t = 0.34 s (T = 2.75) at several particle spacings,
+with the paper's scheme (dt = 0.025 dx s/m, the case's 2.5e-4 s at dx = 0.01 m) and with the
+default scheme (adaptive dt), and, when the peer is installed, the same
 column in SPlisHSPlasH 2.19 (DFSPH, volume-map walls) with particle diameter = dx, so that both
 codes are measured side by side on the same machine in the same run.
 
     python bench/martin_moyce_resolution.py                     # dx = 0.02, 0.01, 0.005
-    python bench/martin_moyce_resolution.py --dx 0.02 --no-peer
+    python bench/martin_moyce_resolution.py --dx 0.02 --no-peer --schemes default
 
 The peer is SPlisHSPlasH from PyPI in ``.peer-splish/``, installed as ``bench/bench_peers.sh``
 does it: ``python3 -m venv .peer-splish && .peer-splish/bin/pip install pysplishsplash==2.19.0``.
@@ -55,7 +56,7 @@ def mean_relative_error(T, Z):
     return float(np.mean(np.abs(Zs - rZ[sel]) / rZ[sel])), Zs.tolist()
 
 
-def run_sphframe(dx):
+def run_sphframe(dx, scheme):
     import sphframe
 
     class Front:
@@ -71,9 +72,10 @@ def run_sphframe(dx):
     rec = Front()
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        res = sphframe.run("martin_moyce", plugins=[rec], dx=dx, dt=0.025 * dx, tf=END_S, out=out,
-                           scheme__name="paper",
-                           output__writers=[], output__progress=False)
+        steps = {"dt": 0.025 * dx} if scheme == "paper" else {}
+        res = sphframe.run("martin_moyce", plugins=[rec], dx=dx, tf=END_S, out=out,
+                           scheme__name=scheme, output__writers=[], output__progress=False,
+                           **steps)
         wall = time.perf_counter() - t0
     T = np.array([0.0] + rec.t) * np.sqrt(2 * G / A_M)
     Z = np.array([A_M] + rec.x) / A_M
@@ -125,6 +127,8 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dx", type=float, nargs="*", default=[0.02, 0.01, 0.005])
     ap.add_argument("--no-peer", action="store_true", help="sphframe only")
+    ap.add_argument("--schemes", nargs="+", default=["paper", "default"],
+                    help="sphframe's registered schemes to run")
     ap.add_argument("--peer-venv", default=os.environ.get("PEER_VENV", str(ROOT / ".peer-splish")))
     args = ap.parse_args(argv)
     venv = Path(args.peer_venv)
@@ -136,8 +140,9 @@ def main(argv=None):
 
     rows, curves = [], []
     for dx in args.dx:
-        runs = [("sphframe", run_sphframe)] + ([("SPlisHSPlasH DFSPH", lambda d: run_peer(d, venv))]
-                                               if peer else [])
+        runs = [(f"sphframe, {name}", lambda d, name=name: run_sphframe(d, name))
+                for name in args.schemes]
+        runs += [("SPlisHSPlasH DFSPH", lambda d: run_peer(d, venv))] if peer else []
         for code, fn in runs:
             T, Z, info = fn(dx)
             err, Zs = mean_relative_error(T, Z)
@@ -157,7 +162,8 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    styles = {"sphframe": "-", "SPlisHSPlasH DFSPH": "--"}
+    styles = {f"sphframe, {name}": style for name, style in zip(args.schemes, ("-", "-.", ":"))}
+    styles["SPlisHSPlasH DFSPH"] = "--"
     shades = {dx: c for dx, c in zip(sorted(args.dx, reverse=True), ("C0", "C1", "C2", "C4"))}
     for code, dx, T, Z in curves:
         m = T <= 2.75

@@ -7,12 +7,12 @@ reference is the dispersion relation w^2 = g k tanh(k d), k = pi / L
 (../shared/reference/README.md, "Linear waves"): T = 1.1818 s. Water's own viscous damping is
 about 1e-4 of the amplitude per period here, so every larger loss is numerical.
 
-    python bench/standing_wave.py                 # dx = 0.02 m, the three schemes, 4.5 s
+    python bench/standing_wave.py                 # dx = 0.02 m, the four schemes, 4.5 s
     python bench/standing_wave.py --dx 0.01 --schemes default --tf 3
-    python bench/standing_wave.py --schemes sbp --plot /tmp/sbp.png   # the experimental sbp
+    python bench/standing_wave.py --schemes projection --plot /tmp/projection.png
 
-Each scheme runs at its own steps (default and ppe adaptive, the paper's scheme its fixed
-5e-4 s).
+Each scheme runs at its own steps (default, projection and ppe adaptive, the paper's scheme its
+fixed 5e-4 s).
 Uses the ``StandingWave`` plugin of tests/test_validation.py (the test and this study measure
 the same thing). Writes docs/img/standing_wave.png and prints a Markdown table. Never part of
 the test run.
@@ -34,7 +34,7 @@ ROOT = HERE.parent
 #: scheme -> (case, overrides)
 CASES = {"default": ("still_tank", {}), "paper": ("still_tank_paper", {}),
          "ppe": ("still_tank", {"scheme.name": "ppe"}),
-         "sbp": ("still_tank", {"scheme.name": "sbp"})}
+         "projection": ("still_tank", {"scheme.name": "projection"})}
 
 
 def _standing_wave_class():
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.02, help="particle spacing [m]")
     ap.add_argument("--tf", type=float, default=4.5, help="simulated time [s]")
-    ap.add_argument("--schemes", nargs="+", default=["default", "paper", "ppe"],
+    ap.add_argument("--schemes", nargs="+", default=["default", "projection", "paper", "ppe"],
                     choices=list(CASES))
     ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "standing_wave.png"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
