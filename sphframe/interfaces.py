@@ -173,11 +173,16 @@ class Boundary:
         raise NotImplementedError
 
     def interior(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(lo, hi) [m] of the region fluid may occupy, or None if the boundary encloses none.
-
-        A side the boundary leaves open (a tank without a lid) is ``-inf``/``inf``: a jet may
-        leave through it and is not an escape, the run's domain is unbounded there."""
+        """(lo, hi) [m] of the region the fluid must start in, or None if the boundary
+        encloses none."""
         return None
+
+    def domain(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) [m] beyond which (plus ``run.domain_margin_m``) a fluid particle has
+        escaped and the run stops; the default is :meth:`interior`. A side the boundary leaves
+        open (a tank without a lid) may be ``-inf``/``inf``: a splash may fly out through it
+        and fall back, that is not an escape."""
+        return self.interior()
 
     def setup(self, particles, starts: list[int]) -> None:
         """Called once the particle set exists; ``starts`` gives where each block begins."""
@@ -250,7 +255,13 @@ class BoundarySet:
         return {b.name: b.diagnostics() for b in self.items}
 
     def interior(self):
-        boxes = [b.interior() for b in self.items]
+        return self._union([b.interior() for b in self.items])
+
+    def domain(self):
+        return self._union([b.domain() for b in self.items])
+
+    @staticmethod
+    def _union(boxes):
         boxes = [b for b in boxes if b is not None]
         if not boxes:
             return None

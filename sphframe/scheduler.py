@@ -177,7 +177,7 @@ class Simulation:
     def _domain(self):
         p = self.particles
         margin = self.case["run"]["domain_margin_m"]
-        box = self.boundaries.interior()
+        box = self.boundaries.domain()
         if box is None:
             box = (p.position.min(axis=0), p.position.max(axis=0))
         lo = np.minimum(box[0], p.position.min(axis=0)) - margin

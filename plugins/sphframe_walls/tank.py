@@ -263,6 +263,9 @@ class Tank(Boundary):
         return out
 
     def interior(self):
+        return self.lo.copy(), self.hi.copy()
+
+    def domain(self):
         # Without a lid, and with gravity pulling down, the top is open: a splash that flies
         # over the walls is ballistic and falls back, not a blow-up. With gravity pointing
         # anywhere else, fluid far above the rim can never return, and that is an escape.
