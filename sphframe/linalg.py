@@ -9,7 +9,8 @@ step allocates nothing once the run has settled.
 
 :func:`solve_normal` solves the weighted normal equations ``B^T W B x = c`` (a discrete
 least-squares projection, symmetric positive semi-definite) by conjugate gradients with a
-Jacobi preconditioner, warm-started from ``x``. Each iteration reads B once, row by row,
+Jacobi preconditioner, or Jacobi plus a coarse-space correction (:mod:`sphframe.coarse`),
+warm-started from ``x``. Each iteration reads B once, row by row,
 scattering ``w_r B_r^T (B_r x)`` into buffers of fixed row chunks that are added in chunk
 order, and every dot product is summed the same way: the solution does not depend on the
 thread count. Extra components of an entry are extra rows (a penalty stacked with the
@@ -24,6 +25,8 @@ import math
 
 import numpy as np
 from numba import njit, prange
+
+from .coarse import CoarseSpace, coarse_add
 
 
 class BlockRows:
@@ -219,8 +222,17 @@ def _freeze(x, mask):
 
 
 @njit(cache=True)
+def _precondition(r, z, mask, part, groups, ng, first, env_ptr, env, alive, y, rz):
+    """With a coarse space (ng > 0): z = D^-1 r (already in z) plus its coarse correction;
+    returns r . z. Without one, returns ``rz`` (from the fused _step) unchanged."""
+    if ng == 0:
+        return rz
+    return coarse_add(r, groups, mask, ng, first, env_ptr, env, alive, y, z)
+
+
+@njit(cache=True)
 def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo, hi, buf, part,
-                dinv, r, z, p, q):
+                dinv, r, z, p, q, groups, ng, first, env_ptr, env, alive, y):
     _chunk_bands(indptr, indices, c.shape[0], lo.shape[0], lo, hi)
     _scatter_transpose(indptr, indices, values, weight, values, True, lo, hi, buf)
     _gather_chunks(lo, hi, buf, mask, dinv, dinv, part)
@@ -238,6 +250,7 @@ def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo,
         r[i] = c[i] - q[i]
         p[i] = 0.0
     rr, rz = _step(x, r, p, q, dinv, z, 0.0, part)
+    rz = _precondition(r, z, mask, part, groups, ng, first, env_ptr, env, alive, y, rz)
     res = math.sqrt(rr) / cnorm
     if res <= rtol:
         return 0, res
@@ -255,6 +268,8 @@ def _pcg_normal(indptr, indices, values, weight, c, x, mask, rtol, max_iter, lo,
         res = math.sqrt(rr) / cnorm
         if res <= rtol:
             break
+        rz_new = _precondition(r, z, mask, part, groups, ng, first, env_ptr, env, alive, y,
+                               rz_new)
         _direction(p, z, rz_new / rz)
         rz = rz_new
     return it, res
@@ -275,10 +290,12 @@ class NormalSolver:
         self.hi = np.zeros(CHUNKS, dtype=np.int64)
         self.buf = np.zeros((CHUNKS, nc))
         self.part = np.zeros((CHUNKS, 2))
+        self.no_coarse = CoarseSpace(1)
 
-    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int):
+    def solve(self, B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
+              coarse: CoarseSpace | None = None):
         """Solve ``B^T W B x = c`` in place (see :func:`solve_normal`)."""
-        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self)
+        return solve_normal(B, weight, c, x, mask, rtol, max_iter, self, coarse)
 
     def rhs(self, B: BlockRows, weight, y, mask, out) -> None:
         """``out = mask * B^T W y`` (y: (nr, components)), e.g. the right-hand side."""
@@ -289,7 +306,7 @@ class NormalSolver:
 
 
 def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
-                 work: NormalSolver):
+                 work: NormalSolver, coarse: CoarseSpace | None = None):
     """Preconditioned conjugate gradients on the normal equations ``B^T W B x = c``, from
     ``x`` (a warm start).
 
@@ -303,12 +320,19 @@ def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
     count. Stops when ``|c - A x| <= rtol |c|`` (relative residual) or after ``max_iter``
     iterations. Returns ``(iterations, residual)``; the caller decides what a residual above
     ``rtol`` means.
+
+    With ``coarse`` (a :class:`sphframe.coarse.CoarseSpace` built for this B and mask) the
+    preconditioner is two-level: Jacobi plus an exact coarse-space correction, and the
+    iterations no longer grow with the resolution as fast.
     """
     if B.values.shape[1] > 4:
         raise ValueError("solve_normal handles at most 4 components per entry")
+    k = coarse if coarse is not None else work.no_coarse
+    ng = k.ng if coarse is not None else 0
     return _pcg_normal(B.indptr, B.indices, B.values, weight, c, x, mask, float(rtol),
                        int(max_iter), work.lo, work.hi, work.buf, work.part, work.dinv,
-                       work.r, work.z, work.p, work.q)
+                       work.r, work.z, work.p, work.q, k.groups, ng, k.first, k.env_ptr,
+                       k.env, k.alive, k.y)
 
 
 @njit(cache=True, parallel=True)

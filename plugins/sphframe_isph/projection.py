@@ -15,8 +15,9 @@ map about rest has no growing mode.
 ``B`` (the gradient as a sparse matrix over the fluid pressures, boundary maps folded in, with
 the grid-scale penalty's row stacked as one more component of each entry) is assembled every
 step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the normal equations
-are solved by Jacobi-preconditioned conjugate gradients (:func:`sphframe.linalg.solve_normal`),
-one pass over B per iteration, warm-started from the last pressure.
+are solved by conjugate gradients (:func:`sphframe.linalg.solve_normal`), one pass over B per
+iteration, warm-started from the last pressure, preconditioned by Jacobi plus an exact
+coarse-space correction over square cells of ``coarse_cell_over_dx`` (:mod:`sphframe.coarse`).
 
 ``formulation = "ppe"`` (the ``ppe`` scheme) solves instead the consistent pressure Poisson
 equation sum_j K_ij (P_i - P_j - G_i(P) . r_ij) = D(v**)_i / dt, with Shao & Lo's K_ij and the
@@ -33,6 +34,7 @@ from numba import njit, prange
 
 from sphframe import CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
+from sphframe.coarse import CoarseSpace, geometric_groups
 from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
 from .sbp import SurfaceCorrection
@@ -382,6 +384,10 @@ class PressureProjection(Operator):
                             "('ppe' needs 1e-6, as the ppe scheme sets)", gt=0.0, le=0.1),
         "max_iterations": Param(5000, "solver iterations at most; more stops the run", int,
                                 ge=1),
+        "coarse_cell_over_dx": Param(4.0, "'orthogonal' only: side of the square cells [dx] "
+                                     "whose unknowns form one group of the two-level "
+                                     "preconditioner's coarse space (sphframe.coarse); 0 = "
+                                     "Jacobi alone", ge=0.0),
     }
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("pressure", "free_surface", "pressure_acceleration")
@@ -433,6 +439,7 @@ class PressureProjection(Operator):
         else:  # B: one component per gradient direction, one for the grid-scale penalty
             self.M = BlockRows(nf, nf, dim + 1, nf * 24)
             self.solver = NormalSolver(nf, nf, dim + 1)
+            self.coarse = CoarseSpace(nf) if self.p["coarse_cell_over_dx"] > 0 else None
             self.penalty = np.zeros(nf)
             self.target = np.zeros((nf, dim + 1))
             self.g_offset = np.zeros((nf, dim))
@@ -520,8 +527,12 @@ class PressureProjection(Operator):
         sbp = self._assemble_orthogonal(p, pairs, corr, dt)
         weight = p.mass[:nf]
         self.solver.rhs(B, weight, self.target, self.mask, self.c)
+        if self.coarse is not None:
+            ng = geometric_groups(p.position[:nf], self.mask,
+                                  self.p["coarse_cell_over_dx"] * self.ctx.dx_m, self.coarse)
+            self.coarse.build(B, weight, self.mask, ng)
         it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
-                                    self.p["max_iterations"])
+                                    self.p["max_iterations"], self.coarse)
         return it, res, sbp
 
     def _solve_ppe(self, p, pairs, corr, dt):

@@ -1,0 +1,267 @@
+"""A coarse-space correction for the conjugate gradients of :mod:`sphframe.linalg`.
+
+Jacobi-preconditioned CG on a pressure system needs iterations that grow with the resolution:
+the smooth, long-wave part of the error is what point Jacobi cannot see. The remedy used here
+is the simplest two-level one, additive coarse correction with piecewise-constant aggregates::
+
+    z = D^-1 r + P (P^T A P)^-1 P^T r
+
+``P`` sums the unknowns of one *group* (the particles in one square cell of side
+``cell_m``, :func:`geometric_groups`), so ``P^T A P`` is a small sparse SPD matrix, one row per
+group. For the normal equations ``A = B^T W B`` of :func:`sphframe.linalg.solve_normal` it is
+assembled as ``(B P)^T W (B P)`` in one pass over B. Groups are numbered cell column by cell
+column, so it has a narrow *envelope* (a row's first non-zero is at most a few cell columns
+back), and it is factorised each step by an envelope Cholesky: exact, cheap (groups are ~16
+unknowns each), no fill outside the envelope. A group whose pivot vanishes (no coupling to a
+fixed pressure, or no member left) is dropped from the coarse space; the preconditioner stays
+symmetric positive definite, as CG needs.
+
+Everything here is serial, so results do not depend on the thread count. Arrays are
+preallocated by :class:`CoarseSpace` and grow (rarely) when a step needs more.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _group_keys(pos, mask, cell, keys):
+    """Cell keys (ix * ny + iy) of the unmasked points, -1 for masked; returns (ny, nx * ny)."""
+    n = pos.shape[0]
+    x0 = y0 = math.inf
+    x1 = y1 = -math.inf
+    for i in range(n):
+        if mask[i] != 0:
+            x0 = min(x0, pos[i, 0])
+            x1 = max(x1, pos[i, 0])
+            y0 = min(y0, pos[i, 1])
+            y1 = max(y1, pos[i, 1])
+    if x1 < x0:
+        for i in range(n):
+            keys[i] = -1
+        return 1, 0
+    nx = int((x1 - x0) / cell) + 1
+    ny = int((y1 - y0) / cell) + 1
+    for i in range(n):
+        if mask[i] != 0:
+            keys[i] = int((pos[i, 0] - x0) / cell) * ny + int((pos[i, 1] - y0) / cell)
+        else:
+            keys[i] = -1
+    return ny, nx * ny
+
+
+@njit(cache=True)
+def _number_groups(keys, cell_group, groups):
+    """groups[i] = the rank of point i's cell among the occupied cells (key order); returns
+    the number of groups. ``cell_group`` (at least the key range) is scratch."""
+    n = keys.shape[0]
+    for k in range(cell_group.shape[0]):
+        cell_group[k] = 0
+    for i in range(n):
+        if keys[i] >= 0:
+            cell_group[keys[i]] = 1
+    ng = 0
+    for k in range(cell_group.shape[0]):
+        if cell_group[k] != 0:
+            cell_group[k] = ng
+            ng += 1
+    for i in range(n):
+        groups[i] = cell_group[keys[i]] if keys[i] >= 0 else -1
+    return ng
+
+
+@njit(cache=True)
+def _envelope(indptr, indices, groups, mask, ng, first, env_ptr):
+    """first[a]: the lowest group coupled with group a through a row of B (a itself at
+    most); env_ptr: row a of the envelope starts at env_ptr[a]. Returns the envelope size."""
+    nr = indptr.shape[0] - 1
+    for a in range(ng):
+        first[a] = a
+    for r in range(nr):
+        gmin = ng
+        for e in range(indptr[r], indptr[r + 1]):
+            c = indices[e]
+            if mask[c] != 0 and groups[c] >= 0:
+                gmin = min(gmin, groups[c])
+        for e in range(indptr[r], indptr[r + 1]):
+            c = indices[e]
+            if mask[c] != 0 and groups[c] >= 0 and gmin < first[groups[c]]:
+                first[groups[c]] = gmin
+    total = 0
+    for a in range(ng):
+        env_ptr[a] = total
+        total += a - first[a] + 1
+    env_ptr[ng] = total
+    return total
+
+
+@njit(cache=True)
+def _max_row(indptr):
+    m = 0
+    for r in range(indptr.shape[0] - 1):
+        m = max(m, indptr[r + 1] - indptr[r])
+    return m
+
+
+@njit(cache=True)
+def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env, sg, sv):
+    """env = the lower envelope of (B P)^T W (B P), row by row (row a: columns first[a]..a)."""
+    nr = indptr.shape[0] - 1
+    nk = values.shape[1]
+    for e in range(env.shape[0]):
+        env[e] = 0.0
+    for r in range(nr):
+        m = 0
+        for e in range(indptr[r], indptr[r + 1]):
+            c = indices[e]
+            if mask[c] == 0 or groups[c] < 0:
+                continue
+            g = groups[c]
+            j = 0
+            while j < m and sg[j] != g:
+                j += 1
+            if j == m:
+                sg[m] = g
+                for k in range(nk):
+                    sv[m, k] = 0.0
+                m += 1
+            for k in range(nk):
+                sv[j, k] += values[e, k]
+        w = weight[r]
+        for i in range(m):
+            a = sg[i]
+            base = env_ptr[a] - first[a]
+            for j in range(m):
+                b = sg[j]
+                if b <= a:
+                    s = 0.0
+                    for k in range(nk):
+                        s += sv[i, k] * sv[j, k]
+                    env[base + b] += w * s
+
+
+@njit(cache=True)
+def _factorise(first, env_ptr, env, ng, alive, pivot_tol):
+    """In-place envelope Cholesky L L^T of the assembled matrix. A row whose pivot falls to
+    ``pivot_tol`` of its diagonal or below is dropped (alive = 0): its group leaves the coarse
+    space."""
+    for i in range(ng):
+        fi = first[i]
+        bi = env_ptr[i] - fi
+        for j in range(fi, i):
+            if alive[j] == 0:
+                env[bi + j] = 0.0
+                continue
+            fj = first[j]
+            bj = env_ptr[j] - fj
+            s = env[bi + j]
+            for k in range(max(fi, fj), j):
+                s -= env[bi + k] * env[bj + k]
+            env[bi + j] = s / env[bj + j]
+        d0 = env[bi + i]
+        s = d0
+        for k in range(fi, i):
+            s -= env[bi + k] * env[bi + k]
+        if d0 > 0.0 and s > pivot_tol * d0:
+            env[bi + i] = math.sqrt(s)
+            alive[i] = 1
+        else:
+            alive[i] = 0
+            env[bi + i] = 1.0
+            for k in range(fi, i):
+                env[bi + k] = 0.0
+
+
+@njit(cache=True)
+def coarse_add(r, groups, mask, ng, first, env_ptr, env, alive, y, z):
+    """z += P (P^T A P)^-1 P^T r with the factorised envelope (y: ng scratch); returns the
+    new r . z (summed serially, in index order)."""
+    n = r.shape[0]
+    for a in range(ng):
+        y[a] = 0.0
+    for i in range(n):
+        if mask[i] != 0 and groups[i] >= 0:
+            y[groups[i]] += r[i]
+    for i in range(ng):  # L y' = y
+        fi = first[i]
+        bi = env_ptr[i] - fi
+        if alive[i] == 0:
+            y[i] = 0.0
+            continue
+        s = y[i]
+        for k in range(fi, i):
+            s -= env[bi + k] * y[k]
+        y[i] = s / env[bi + i]
+    for i in range(ng - 1, -1, -1):  # L^T x = y'
+        fi = first[i]
+        bi = env_ptr[i] - fi
+        if alive[i] == 0:
+            y[i] = 0.0
+            continue
+        xi = y[i] / env[bi + i]
+        y[i] = xi
+        for k in range(fi, i):
+            y[k] -= env[bi + k] * xi
+    rz = 0.0
+    for i in range(n):
+        if mask[i] != 0 and groups[i] >= 0:
+            z[i] += y[groups[i]]
+        rz += r[i] * z[i]
+    return rz
+
+
+def geometric_groups(pos, mask, cell_m: float, work: "CoarseSpace") -> int:
+    """Number the unmasked points of ``pos`` (n, dim) [m] by the square cell of side
+    ``cell_m`` [m] they fall in (in the first two coordinates: in 3-D a group is a column of
+    cells along z), cell column by cell column, into ``work.groups``; masked points get -1.
+    Returns the number of groups."""
+    ny, span = _group_keys(pos, mask, float(cell_m), work.keys)
+    if span > work.cell_group.shape[0]:
+        work.cell_group = np.zeros(int(span * 1.25) + 16, dtype=np.int64)
+    return _number_groups(work.keys, work.cell_group[:span], work.groups)
+
+
+class CoarseSpace:
+    """Work arrays of the coarse correction for ``nc`` unknowns, and the factorised coarse
+    matrix of the current step (see the module docstring).
+
+    Call :meth:`build` with the groups and the matrix B of the normal equations each step,
+    then pass the object to :func:`sphframe.linalg.solve_normal`.
+    """
+
+    #: pivots at or below this fraction of their diagonal drop their group (a group that no
+    #: fixed pressure holds, or round-off in a nearly dependent one)
+    PIVOT_TOL = 1e-10
+
+    def __init__(self, nc: int):
+        self.nc = nc
+        self.keys = np.zeros(nc, dtype=np.int64)
+        self.groups = np.full(nc, -1, dtype=np.int64)
+        self.cell_group = np.zeros(16, dtype=np.int64)
+        self.first = np.zeros(nc, dtype=np.int64)
+        self.env_ptr = np.zeros(nc + 1, dtype=np.int64)
+        self.alive = np.zeros(nc, dtype=np.int8)
+        self.y = np.zeros(nc)
+        self.env = np.zeros(16)
+        self.sg = np.zeros(64, dtype=np.int64)
+        self.sv = np.zeros((64, 4))
+        self.ng = 0
+
+    def build(self, B, weight, mask, ng: int) -> None:
+        """Assemble and factorise ``P^T B^T W B P`` for the groups in ``self.groups`` (``ng``
+        of them) over the unmasked columns of B (a :class:`sphframe.linalg.BlockRows`)."""
+        self.ng = ng
+        size = _envelope(B.indptr, B.indices, self.groups, mask, ng, self.first, self.env_ptr)
+        if size > self.env.shape[0]:
+            self.env = np.zeros(int(size * 1.25) + 16)
+        width = _max_row(B.indptr)
+        if width > self.sg.shape[0] or B.values.shape[1] > self.sv.shape[1]:
+            self.sg = np.zeros(width + 16, dtype=np.int64)
+            self.sv = np.zeros((width + 16, max(4, B.values.shape[1])))
+        _assemble(B.indptr, B.indices, B.values, weight, self.groups, mask, self.first,
+                  self.env_ptr, self.env, self.sg, self.sv)
+        _factorise(self.first, self.env_ptr, self.env, ng, self.alive, self.PIVOT_TOL)
