@@ -12,9 +12,9 @@ group. For the normal equations ``A = B^T W B`` of :func:`sphframe.linalg.solve_
 assembled as ``(B P)^T W (B P)`` in one pass over B. Groups are numbered cell column by cell
 column, so it has a narrow *envelope* (a row's first non-zero is at most a few cell columns
 back), and it is factorised each step by an envelope Cholesky: exact, cheap (groups are ~16
-unknowns each), no fill outside the envelope. A group whose pivot vanishes (no coupling to a
-fixed pressure, or no member left) is dropped from the coarse space; the preconditioner stays
-symmetric positive definite, as CG needs.
+unknowns each), no fill outside the envelope. A group that no fixed pressure holds (a
+droplet whose members' gradients cancel to round-off, or a pivot that vanishes) is dropped
+from the coarse space; the preconditioner stays symmetric positive definite, as CG needs.
 
 Everything here is serial, so results do not depend on the thread count. Arrays are
 preallocated by :class:`CoarseSpace` and grow (rarely) when a step needs more.
@@ -108,12 +108,17 @@ def _max_row(indptr):
 
 
 @njit(cache=True)
-def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env, sg, sv):
-    """env = the lower envelope of (B P)^T W (B P), row by row (row a: columns first[a]..a)."""
+def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env, sg, sv,
+              scale):
+    """env = the lower envelope of (B P)^T W (B P), row by row (row a: columns first[a]..a);
+    scale[a] = the sum of diag(B^T W B) over group a's members (what its diagonal would be if
+    its members did not cancel)."""
     nr = indptr.shape[0] - 1
     nk = values.shape[1]
     for e in range(env.shape[0]):
         env[e] = 0.0
+    for a in range(scale.shape[0]):
+        scale[a] = 0.0
     for r in range(nr):
         m = 0
         for e in range(indptr[r], indptr[r + 1]):
@@ -129,8 +134,11 @@ def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env
                 for k in range(nk):
                     sv[m, k] = 0.0
                 m += 1
+            q = 0.0
             for k in range(nk):
                 sv[j, k] += values[e, k]
+                q += values[e, k] * values[e, k]
+            scale[g] += weight[r] * q
         w = weight[r]
         for i in range(m):
             a = sg[i]
@@ -145,10 +153,12 @@ def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env
 
 
 @njit(cache=True)
-def _factorise(first, env_ptr, env, ng, alive, pivot_tol):
-    """In-place envelope Cholesky L L^T of the assembled matrix. A row whose pivot falls to
-    ``pivot_tol`` of its diagonal or below is dropped (alive = 0): its group leaves the coarse
-    space."""
+def _factorise(first, env_ptr, env, ng, alive, scale, null_tol, pivot_tol):
+    """In-place envelope Cholesky L L^T of the assembled matrix. A group whose diagonal is at
+    most ``null_tol`` of its ``scale`` (its members cancel: a constant over it is in the null
+    space, up to round-off) or whose pivot falls to ``pivot_tol`` of its diagonal or below (it
+    depends on the groups before it) is dropped (alive = 0): it leaves the coarse space, and
+    what remains is the exact factor of the other groups' matrix."""
     for i in range(ng):
         fi = first[i]
         bi = env_ptr[i] - fi
@@ -166,7 +176,7 @@ def _factorise(first, env_ptr, env, ng, alive, pivot_tol):
         s = d0
         for k in range(fi, i):
             s -= env[bi + k] * env[bi + k]
-        if d0 > 0.0 and s > pivot_tol * d0:
+        if d0 > null_tol * scale[i] and s > pivot_tol * d0:
             env[bi + i] = math.sqrt(s)
             alive[i] = 1
         else:
@@ -233,9 +243,13 @@ class CoarseSpace:
     then pass the object to :func:`sphframe.linalg.solve_normal`.
     """
 
-    #: pivots at or below this fraction of their diagonal drop their group (a group that no
-    #: fixed pressure holds, or round-off in a nearly dependent one)
-    PIVOT_TOL = 1e-10
+    #: a group whose coarse diagonal is at most this fraction of its members' diagonals summed
+    #: is a null mode (a droplet no fixed pressure holds: its members' gradients cancel to
+    #: round-off, ~1e-16 relative) and is dropped; a group of a connected fluid has ~0.01-0.3
+    NULL_TOL = 1e-8
+    #: pivots at or below this fraction of their diagonal drop their group (a group that
+    #: depends on the ones before it: a detached blob of several groups)
+    PIVOT_TOL = 1e-8
 
     def __init__(self, nc: int):
         self.nc = nc
@@ -246,6 +260,7 @@ class CoarseSpace:
         self.env_ptr = np.zeros(nc + 1, dtype=np.int64)
         self.alive = np.zeros(nc, dtype=np.int8)
         self.y = np.zeros(nc)
+        self.scale = np.zeros(nc)
         self.env = np.zeros(16)
         self.sg = np.zeros(64, dtype=np.int64)
         self.sv = np.zeros((64, 4))
@@ -263,5 +278,6 @@ class CoarseSpace:
             self.sg = np.zeros(width + 16, dtype=np.int64)
             self.sv = np.zeros((width + 16, max(4, B.values.shape[1])))
         _assemble(B.indptr, B.indices, B.values, weight, self.groups, mask, self.first,
-                  self.env_ptr, self.env, self.sg, self.sv)
-        _factorise(self.first, self.env_ptr, self.env, ng, self.alive, self.PIVOT_TOL)
+                  self.env_ptr, self.env, self.sg, self.sv, self.scale[:ng])
+        _factorise(self.first, self.env_ptr, self.env, ng, self.alive, self.scale,
+                   self.NULL_TOL, self.PIVOT_TOL)

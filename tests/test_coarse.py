@@ -125,3 +125,29 @@ def test_a_group_that_no_fixed_pressure_holds_is_dropped():
     right = coarse.groups[64:]
     assert np.any(coarse.alive[np.unique(right)] == 0)
     assert res <= 1e-10 and np.all(np.isfinite(x))
+
+
+def test_a_detached_droplet_with_round_off_is_dropped_not_amplified():
+    # A droplet that is exactly one coarse group: the gradient of a constant over it vanishes,
+    # but only to round-off in SPH (corrected-gradient rows sum to ~1e-16, not 0). Its coarse
+    # diagonal is then round-off, tiny and positive: it must leave the coarse space, or
+    # (P^T A P)^-1 amplifies a null mode by ~1e20 and the conjugate gradients break down
+    # (the dam break's plain projection stopped at step 405 that way).
+    rng = np.random.default_rng(11)
+    B, dense, pos = lattice_gradient(12, 4, cut_at=8)
+    n = B.nr
+    right = np.flatnonzero(pos[:, 0] >= 8.0)
+    for r in right:                      # round-off in the droplet's rows
+        for e in range(B.indptr[r], B.indptr[r + 1]):
+            if B.values[e, 0] > 0:
+                B.values[e, 0] *= 1.0 + 1e-13
+    w = np.ones(n)
+    mask = np.ones(n, dtype=np.int8)
+    mask[3:32:4] = 0                     # the top row of the left part only
+    t = rng.normal(size=(n, 2))
+    c = np.zeros(n)
+    NormalSolver(n, n, 2).rhs(B, w, t, mask, c)
+    x, it, res, coarse = _solve(B, w, c, mask, 4.0, pos)
+    g = np.unique(coarse.groups[right])
+    assert len(g) == 1 and coarse.alive[g[0]] == 0
+    assert res <= 1e-10 and np.all(np.isfinite(x))
