@@ -4,6 +4,8 @@
     python bench/bench_default.py coldstart               # empty numba cache -> first step
     python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
     python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
+    python bench/bench_default.py preconditioner [--dx 0.01] [--tf 0.5] [--repeat 2]
+                                                  # Jacobi against two-level, alternating runs
 
 Each measurement runs in its own process. ``scaling`` runs the first ``--steps`` steps of the dam
 break (after a 10-step warm-up that loads the compiled code) at spacings from 0.04 to 0.004 m
@@ -166,6 +168,26 @@ def solution(args):
     save(f"solution_dx{args.dx:g}", keep)
 
 
+def preconditioner(args):
+    """The projection's CG with Jacobi alone (coarse_cell_over_dx = 0) and with the two-level
+    preconditioner (4 dx), runs alternating so that a machine that changes speed hits both."""
+    rows = []
+    for rep in range(args.repeat):
+        for cell in (0.0, 4.0):
+            with tempfile.TemporaryDirectory() as tmp:
+                r = child(base(tmp, **{"particles.dx_m": args.dx, "time.end_s": args.tf,
+                                       "_warmup_steps": 10,
+                                       "steps.pressure_projection.coarse_cell_over_dx": cell}))
+            it = r["solver"]["pressure_projection.iterations"]["mean"]
+            rows.append({"coarse_cell_over_dx": cell, "steps": r["steps"],
+                         "stepping_s": r["stepping_s"], "iterations_mean": it,
+                         "cpu_steal_pct": r["cpu_steal_pct"]})
+            print(f"coarse_cell_over_dx {cell:3.0f}: {r['steps']} steps, {r['stepping_s']:.1f} s "
+                  f"stepping, {it:.1f} CG iterations a step, steal {r['cpu_steal_pct']:.0f} %",
+                  flush=True)
+    save(f"preconditioner_dx{args.dx:g}", rows)
+
+
 def save(name, data):
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{name}.json").write_text(json.dumps(data, indent=1))
@@ -184,8 +206,13 @@ def main():
     s = sub.add_parser("solution")
     s.add_argument("--dx", type=float, default=0.01)
     s.add_argument("--tf", type=float, default=1.5)
+    s = sub.add_parser("preconditioner")
+    s.add_argument("--dx", type=float, default=0.01)
+    s.add_argument("--tf", type=float, default=0.5)
+    s.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args()
-    {"scaling": scaling, "coldstart": coldstart, "shared": shared, "solution": solution}[args.cmd](args)
+    {"scaling": scaling, "coldstart": coldstart, "shared": shared, "solution": solution,
+     "preconditioner": preconditioner}[args.cmd](args)
 
 
 if __name__ == "__main__":
