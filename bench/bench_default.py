@@ -1,6 +1,6 @@
 """Benchmarks of the default scheme (implicit projection, adaptive dt). Never part of the tests.
 
-    python bench/bench_default.py scaling [--steps 30] [--scheme projection]   # vs N
+    python bench/bench_default.py scaling [--steps 30] [--scheme projection] [--coarse-cell-over-dx 4]
     python bench/bench_default.py coldstart               # empty numba cache -> first step
     python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
     python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
@@ -79,9 +79,11 @@ def scaling(args):
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for dx in args.dx or [0.04, 0.02, 0.01, 0.007, 0.005, 0.004]:
+            extra = ({"steps.pressure_projection.coarse_cell_over_dx": args.coarse_cell_over_dx}
+                     if args.coarse_cell_over_dx is not None else {})
             r = child(base(tmp, **{"particles.dx_m": dx, "run.max_steps": args.steps + 10,
                                    "time.end_s": 10.0, "_warmup_steps": 0,
-                                   "scheme.name": args.scheme}))
+                                   "scheme.name": args.scheme, **extra}))
             per_step = (r["stepping_s"] - r["first_step_s"]) / (r["steps"] - 1)
             it = r["solver"]["pressure_projection.iterations"]["mean"]
             sbp = r["solver"].get("pressure_projection.sbp_iterations", {"mean": 0.0})["mean"]
@@ -99,7 +101,8 @@ def scaling(args):
     p = np.polyfit(np.log(n), np.log(t), 1)[0]
     q = np.polyfit(np.log(n), np.log(k), 1)[0]
     print(f"time per step ~ N^{p:.2f}, iterations ~ N^{q:.2f}")
-    save("scaling" if args.scheme == "default" else f"scaling_{args.scheme}",
+    tag = "" if args.coarse_cell_over_dx is None else f"_coarse{args.coarse_cell_over_dx:g}"
+    save(("scaling" if args.scheme == "default" else f"scaling_{args.scheme}") + tag,
          {"scheme": args.scheme, "rows": rows, "time_exponent": p, "iteration_exponent": q})
     import matplotlib
     matplotlib.use("Agg")
@@ -116,9 +119,11 @@ def scaling(args):
     ax[1].set_xlabel("particles")
     ax[1].set_ylabel("iterations per step")
     ax[1].legend()
-    fig.suptitle(f"{args.scheme} scheme, dam break, first {args.steps} steps, 2 threads")
+    solver = ("" if args.coarse_cell_over_dx is None
+              else f", two-level CG (coarse cells {args.coarse_cell_over_dx:g} dx)")
+    fig.suptitle(f"{args.scheme} scheme{solver}, dam break, first {args.steps} steps, 2 threads")
     fig.tight_layout()
-    name = "scaling.png" if args.scheme == "default" else f"scaling_{args.scheme}.png"
+    name = ("scaling" if args.scheme == "default" else f"scaling_{args.scheme}") + tag + ".png"
     fig.savefig(HERE.parent / "docs" / "img" / name, dpi=110)
 
 
@@ -200,6 +205,8 @@ def main():
     s.add_argument("--steps", type=int, default=30)
     s.add_argument("--dx", type=float, nargs="*")
     s.add_argument("--scheme", default="default", help="a registered scheme name")
+    s.add_argument("--coarse-cell-over-dx", type=float, default=None,
+                   help="steps.pressure_projection.coarse_cell_over_dx (4: two-level CG)")
     sub.add_parser("coldstart")
     s = sub.add_parser("shared")
     s.add_argument("--steps", type=int, default=1000)
