@@ -12,21 +12,9 @@ import math
 import tempfile
 
 import sphframe
+from front import Front
 
 L_M, H_M, G = 3.22, 0.6, 9.81
-
-
-class Front:
-    """Records the fluid front x_max + dx/2 [m] after every step."""
-
-    def __init__(self):
-        self.t, self.x = [], []
-
-    @sphframe.hookimpl
-    def sphframe_step_end(self, sim):
-        p = sim.particles
-        self.t.append(sim.t)
-        self.x.append(float(p.position[: p.n_fluid, 0].max()) + 0.5 * sim.ctx.dx_m)
 
 
 def arrival(dx, tf, cell, rtol):

@@ -58,16 +58,7 @@ def mean_relative_error(T, Z):
 
 def run_sphframe(dx, scheme):
     import sphframe
-
-    class Front:
-        def __init__(self):
-            self.t, self.x = [], []
-
-        @sphframe.hookimpl
-        def sphframe_step_end(self, sim):
-            p = sim.particles
-            self.t.append(sim.t)
-            self.x.append(p.position[: p.n_fluid, 0].max() + 0.5 * sim.ctx.dx_m)
+    from front import Front
 
     rec = Front()
     with tempfile.TemporaryDirectory() as out:
