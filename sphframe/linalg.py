@@ -327,11 +327,10 @@ def solve_normal(B: BlockRows, weight, c, x, mask, rtol: float, max_iter: int,
     """
     if B.values.shape[1] > 4:
         raise ValueError("solve_normal handles at most 4 components per entry")
-    k = coarse if coarse is not None else work.no_coarse
-    ng = k.ng if coarse is not None else 0
+    k = coarse if coarse is not None else work.no_coarse   # no_coarse: ng = 0, Jacobi alone
     return _pcg_normal(B.indptr, B.indices, B.values, weight, c, x, mask, float(rtol),
                        int(max_iter), work.lo, work.hi, work.buf, work.part, work.dinv,
-                       work.r, work.z, work.p, work.q, k.groups, ng, k.first, k.env_ptr,
+                       work.r, work.z, work.p, work.q, k.groups, k.ng, k.first, k.env_ptr,
                        k.env, k.alive, k.y)
 
 

@@ -91,6 +91,19 @@ def _solve(B, w, c, mask, coarse_cell, pos):
     return x, it, res, coarse
 
 
+def _consistent_system(B, fixed, seed):
+    """Unit row weights, a mask fixing the unknowns ``fixed`` at zero, and the right-hand side
+    B^T W t of a random t: in the range of B^T W B, so consistent even where it is singular."""
+    n = B.nr
+    w = np.ones(n)
+    mask = np.ones(n, dtype=np.int8)
+    mask[fixed] = 0
+    t = np.random.default_rng(seed).normal(size=(n, 2))
+    c = np.zeros(n)
+    NormalSolver(n, n, 2).rhs(B, w, t, mask, c)
+    return w, mask, c
+
+
 def test_two_level_cg_gives_the_same_solution_in_far_fewer_iterations():
     # a Poisson problem as the projection poses it: the normal equations of a gradient,
     # pressure fixed on the top row, 64 x 32 unknowns
@@ -112,15 +125,8 @@ def test_a_group_that_no_fixed_pressure_holds_is_dropped():
     # two halves with no coupling; only the left one has a fixed row. The right half's
     # constant pressure is in the null space: its coarse pivots vanish and those groups
     # leave the coarse space, and a consistent system is still solved
-    rng = np.random.default_rng(5)
     B, dense, pos = lattice_gradient(16, 8, cut_at=8)
-    n = B.nr
-    w = np.ones(n)
-    mask = np.ones(n, dtype=np.int8)
-    mask[7:64:8] = 0                     # the top row of the left half only
-    t = rng.normal(size=(n, 2))
-    c = np.zeros(n)
-    NormalSolver(n, n, 2).rhs(B, w, t, mask, c)   # B^T W t: in the range, so consistent
+    w, mask, c = _consistent_system(B, slice(7, 64, 8), seed=5)   # the left half's top row
     x, it, res, coarse = _solve(B, w, c, mask, 4.0, pos)
     right = coarse.groups[64:]
     assert np.any(coarse.alive[np.unique(right)] == 0)
@@ -133,20 +139,13 @@ def test_a_detached_droplet_with_round_off_is_dropped_not_amplified():
     # diagonal is then round-off, tiny and positive: it must leave the coarse space, or
     # (P^T A P)^-1 amplifies a null mode by ~1e20 and the conjugate gradients break down
     # (the dam break's plain projection stopped at step 405 that way).
-    rng = np.random.default_rng(11)
     B, dense, pos = lattice_gradient(12, 4, cut_at=8)
-    n = B.nr
     right = np.flatnonzero(pos[:, 0] >= 8.0)
     for r in right:                      # round-off in the droplet's rows
         for e in range(B.indptr[r], B.indptr[r + 1]):
             if B.values[e, 0] > 0:
                 B.values[e, 0] *= 1.0 + 1e-13
-    w = np.ones(n)
-    mask = np.ones(n, dtype=np.int8)
-    mask[3:32:4] = 0                     # the top row of the left part only
-    t = rng.normal(size=(n, 2))
-    c = np.zeros(n)
-    NormalSolver(n, n, 2).rhs(B, w, t, mask, c)
+    w, mask, c = _consistent_system(B, slice(3, 32, 4), seed=11)  # the left part's top row
     x, it, res, coarse = _solve(B, w, c, mask, 4.0, pos)
     g = np.unique(coarse.groups[right])
     assert len(g) == 1 and coarse.alive[g[0]] == 0
