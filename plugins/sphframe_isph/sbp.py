@@ -326,113 +326,174 @@ def _invert_spd(G, n):
                     G[r, b] -= f * G[c, b]
 
 
-@njit(cache=True, parallel=True)
-def entry_geometry(indptr, indices, kidx, row_b, mass, pos, has_wall, tangent, centre, nf, eq,
-                   ewall, egeo):
-    """Per entry of a changing row, once a step: its K column ``eq[e]`` (-1 outside K), whether
-    that column is next to a wall (``ewall``), and ``egeo[e]`` = (m_i, a, b, u1, u2), with
-    (a, b) = r_i - r_k (the wall's tangent at k for a wall column) and (u1, u2) = r_k - the
-    row's reference point. The solver's passes then read entries in order, with no gathers."""
-    for i in prange(nf):
-        if row_b[i] == 0:
+@njit(cache=True, inline="always")
+def _entry(i, k, q, mi, pos, has_wall, tangent, x):
+    """Entry (i, k) of a changing row, its column q in K: the column's geometry (a, b) =
+    r_i - r_k (the wall's tangent at k for a wall column) and the entry's share
+    (z0, z1) = m_i A_e^T x[q] of the column multipliers x."""
+    if has_wall[k] != 0:
+        a = tangent[k, 0]
+        b = tangent[k, 1]
+        z0 = mi * a * x[q, 0]
+        z1 = mi * b * x[q, 0]
+    else:
+        a = pos[i, 0] - pos[k, 0]
+        b = pos[i, 1] - pos[k, 1]
+        z0 = mi * (x[q, 0] + b * x[q, 3] + a * x[q, 4])
+        z1 = mi * (x[q, 1] + a * x[q, 2] - b * x[q, 4])
+    return a, b, z0, z1
+
+
+@njit(cache=True, inline="always")
+def _row_coefficients(i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent,
+                      ginv, x):
+    """Row i's projection onto the changes that keep it linear-exact: the coefficients
+    (c00, c01, c02, c10, c11, c12) of the part removed from each entry's share z,
+    ``delta_e = z_e - (c_0 . u_e, c_1 . u_e)`` with u_e = (u0, r_k - r_ref)."""
+    u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
+    mi = mass[i]
+    r0, r1 = centre[i, 0], centre[i, 1]
+    f00 = f01 = f02 = f10 = f11 = f12 = 0.0
+    for e in range(indptr[i], indptr[i + 1]):
+        k = indices[e]
+        q = kidx[k]
+        if q < 0:
             continue
+        a, b, z0, z1 = _entry(i, k, q, mi, pos, has_wall, tangent, x)
+        u1 = pos[k, 0] - r0
+        u2 = pos[k, 1] - r1
+        f00 += u0 * z0
+        f01 += u1 * z0
+        f02 += u2 * z0
+        f10 += u0 * z1
+        f11 += u1 * z1
+        f12 += u2 * z1
+    g = ginv[i]
+    return (u0,
+            g[0, 0] * f00 + g[0, 1] * f01 + g[0, 2] * f02,
+            g[1, 0] * f00 + g[1, 1] * f01 + g[1, 2] * f02,
+            g[2, 0] * f00 + g[2, 1] * f01 + g[2, 2] * f02,
+            g[0, 0] * f10 + g[0, 1] * f11 + g[0, 2] * f12,
+            g[1, 0] * f10 + g[1, 1] * f11 + g[1, 2] * f12,
+            g[2, 0] * f10 + g[2, 1] * f11 + g[2, 2] * f12)
+
+
+@njit(cache=True, parallel=True)
+def add_changes(rows, y, values):
+    """``B' = B + Pi A^T y`` on the changing entries: each entry's share of the column
+    conditions' multipliers ``y``, projected row by row onto the changes that keep the row's
+    linear exactness (none on a frozen row)."""
+    indptr, indices, kidx, row_b, rtype, mass, pos, centre, has_wall, tangent, ginv, nf = rows
+    for i in prange(nf):
+        if row_b[i] == 0 or rtype[i] == ROW_FROZEN:
+            continue
+        u0, c00, c01, c02, c10, c11, c12 = _row_coefficients(
+            i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent, ginv, y)
         mi = mass[i]
-        c0, c1 = centre[i, 0], centre[i, 1]
+        r0, r1 = centre[i, 0], centre[i, 1]
         for e in range(indptr[i], indptr[i + 1]):
             k = indices[e]
             q = kidx[k]
-            eq[e] = q
             if q < 0:
                 continue
-            if has_wall[k] != 0:
-                ewall[e] = 1
-                egeo[e, 1] = tangent[k, 0]
-                egeo[e, 2] = tangent[k, 1]
-            else:
-                ewall[e] = 0
-                egeo[e, 1] = pos[i, 0] - pos[k, 0]
-                egeo[e, 2] = pos[i, 1] - pos[k, 1]
-            egeo[e, 0] = mi
-            egeo[e, 3] = pos[k, 0] - c0
-            egeo[e, 4] = pos[k, 1] - c1
+            a, b, z0, z1 = _entry(i, k, q, mi, pos, has_wall, tangent, y)
+            u1 = pos[k, 0] - r0
+            u2 = pos[k, 1] - r1
+            values[e, 0] += z0 - (c00 * u0 + c01 * u1 + c02 * u2)
+            values[e, 1] += z1 - (c10 * u0 + c11 * u1 + c12 * u2)
+
+
+@njit(cache=True)
+def _longest_row(indptr, nf):
+    n = 0
+    for i in range(nf):
+        n = max(n, indptr[i + 1] - indptr[i])
+    return n
+
+
+@njit(cache=True)
+def _column_bands(indptr, indices, kidx, row_b, nf, nk, lo, hi):
+    """K columns [lo[m], hi[m]) that the changing rows of row chunk m reach (K is numbered
+    in the order the rows discover it, so each chunk's band is narrow)."""
+    for m in range(CHUNKS):
+        a = nk
+        b = 0
+        for i in range(m * nf // CHUNKS, (m + 1) * nf // CHUNKS):
+            if row_b[i] == 0:
+                continue
+            for e in range(indptr[i], indptr[i + 1]):
+                q = kidx[indices[e]]
+                if q >= 0:
+                    a = min(a, q)
+                    b = max(b, q + 1)
+        lo[m] = a
+        hi[m] = max(a, b)
 
 
 @njit(cache=True, parallel=True)
-def apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, y, delta):
-    """``delta = Pi A^T y`` on the changing entries: each entry's share of the column
-    conditions' multipliers ``y``, projected row by row onto the changes that keep the row's
-    linear exactness."""
-    for i in prange(nf):
-        if row_b[i] == 0:
-            continue
-        frozen = rtype[i] == ROW_FROZEN
-        u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
-        # F z per component (3 moments each)
-        f00 = f01 = f02 = f10 = f11 = f12 = 0.0
-        for e in range(indptr[i], indptr[i + 1]):
-            q = eq[e]
-            if q < 0:
+def _scatter_columns(indptr, indices, kidx, row_b, rtype, mass, pos, centre, has_wall, tangent,
+                     ginv, nf, x, lo, hi, buf, scratch, slot):
+    """``buf[m]`` = row chunk m's part of ``A Pi A^T x``, in one pass over the changing rows:
+    each row's changes ``delta = Pi A^T x`` are formed from the positions and at once
+    scattered into the conditions of their columns, so no per-entry array is read or written
+    but a row's worth of ``scratch`` and ``slot`` (a few kB per chunk, in cache): each entry's
+    share and geometry, and its column (``-1 - q`` for a wall column)."""
+    for m in prange(CHUNKS):
+        for q in range(lo[m], hi[m]):
+            for c in range(NCOL):
+                buf[m, q, c] = 0.0
+        s = scratch[m]
+        sq = slot[m]
+        for i in range(m * nf // CHUNKS, (m + 1) * nf // CHUNKS):
+            if row_b[i] == 0 or rtype[i] == ROW_FROZEN:
                 continue
-            if frozen:
-                delta[e, 0] = delta[e, 1] = 0.0
-                continue
-            m, a, b, u1, u2 = egeo[e, 0], egeo[e, 1], egeo[e, 2], egeo[e, 3], egeo[e, 4]
-            if ewall[e] != 0:
-                z0 = m * a * y[q, 0]
-                z1 = m * b * y[q, 0]
-            else:
-                z0 = m * (y[q, 0] + b * y[q, 3] + a * y[q, 4])
-                z1 = m * (y[q, 1] + a * y[q, 2] - b * y[q, 4])
-            delta[e, 0] = z0
-            delta[e, 1] = z1
-            f00 += u0 * z0
-            f01 += u1 * z0
-            f02 += u2 * z0
-            f10 += u0 * z1
-            f11 += u1 * z1
-            f12 += u2 * z1
-        if frozen:
-            continue
-        g = ginv[i]
-        a00 = g[0, 0] * f00 + g[0, 1] * f01 + g[0, 2] * f02
-        a01 = g[1, 0] * f00 + g[1, 1] * f01 + g[1, 2] * f02
-        a02 = g[2, 0] * f00 + g[2, 1] * f01 + g[2, 2] * f02
-        a10 = g[0, 0] * f10 + g[0, 1] * f11 + g[0, 2] * f12
-        a11 = g[1, 0] * f10 + g[1, 1] * f11 + g[1, 2] * f12
-        a12 = g[2, 0] * f10 + g[2, 1] * f11 + g[2, 2] * f12
-        for e in range(indptr[i], indptr[i + 1]):
-            if eq[e] < 0:
-                continue
-            u1, u2 = egeo[e, 3], egeo[e, 4]
-            delta[e, 0] -= a00 * u0 + a01 * u1 + a02 * u2
-            delta[e, 1] -= a10 * u0 + a11 * u1 + a12 * u2
-
-
-@njit(cache=True, parallel=True)
-def apply_columns(colptr, colent, klist, nk, has_wall, egeo, delta, out):
-    """``out = A delta``: each K column's conditions evaluated on the changes."""
-    for q in prange(nk):
-        o0 = o1 = o2 = o3 = o4 = 0.0
-        if has_wall[klist[q]] != 0:
-            for s in range(colptr[q], colptr[q + 1]):
-                e = colent[s]
-                o0 += egeo[e, 0] * (egeo[e, 1] * delta[e, 0] + egeo[e, 2] * delta[e, 1])
-        else:
-            for s in range(colptr[q], colptr[q + 1]):
-                e = colent[s]
-                w, d0, d1 = egeo[e, 0], egeo[e, 1], egeo[e, 2]
-                x0 = w * delta[e, 0]
-                x1 = w * delta[e, 1]
-                o0 += x0
-                o1 += x1
-                o2 += d0 * x1
-                o3 += d1 * x0
-                o4 += d0 * x0 - d1 * x1
-        out[q, 0] = o0
-        out[q, 1] = o1
-        out[q, 2] = o2
-        out[q, 3] = o3
-        out[q, 4] = o4
+            u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
+            mi = mass[i]
+            r0, r1 = centre[i, 0], centre[i, 1]
+            f00 = f01 = f02 = f10 = f11 = f12 = 0.0
+            n = 0
+            for e in range(indptr[i], indptr[i + 1]):
+                k = indices[e]
+                q = kidx[k]
+                if q < 0:
+                    continue
+                a, b, z0, z1 = _entry(i, k, q, mi, pos, has_wall, tangent, x)
+                u1 = pos[k, 0] - r0
+                u2 = pos[k, 1] - r1
+                f00 += u0 * z0
+                f01 += u1 * z0
+                f02 += u2 * z0
+                f10 += u0 * z1
+                f11 += u1 * z1
+                f12 += u2 * z1
+                s[n, 0] = z0
+                s[n, 1] = z1
+                s[n, 2] = u1
+                s[n, 3] = u2
+                s[n, 4] = a
+                s[n, 5] = b
+                sq[n] = q if has_wall[k] == 0 else -1 - q
+                n += 1
+            g = ginv[i]
+            c00 = g[0, 0] * f00 + g[0, 1] * f01 + g[0, 2] * f02
+            c01 = g[1, 0] * f00 + g[1, 1] * f01 + g[1, 2] * f02
+            c02 = g[2, 0] * f00 + g[2, 1] * f01 + g[2, 2] * f02
+            c10 = g[0, 0] * f10 + g[0, 1] * f11 + g[0, 2] * f12
+            c11 = g[1, 0] * f10 + g[1, 1] * f11 + g[1, 2] * f12
+            c12 = g[2, 0] * f10 + g[2, 1] * f11 + g[2, 2] * f12
+            for t in range(n):
+                u1, u2, a, b = s[t, 2], s[t, 3], s[t, 4], s[t, 5]
+                x0 = mi * (s[t, 0] - (c00 * u0 + c01 * u1 + c02 * u2))
+                x1 = mi * (s[t, 1] - (c10 * u0 + c11 * u1 + c12 * u2))
+                q = sq[t]
+                if q < 0:
+                    buf[m, -1 - q, 0] += a * x0 + b * x1
+                else:
+                    buf[m, q, 0] += x0
+                    buf[m, q, 1] += x1
+                    buf[m, q, 2] += a * x1
+                    buf[m, q, 3] += b * x0
+                    buf[m, q, 4] += a * x0 - b * x1
 
 
 #: the solver's vector operations run over this many fixed slices of the columns, summed in
@@ -458,13 +519,26 @@ def _block(M, x, q, a):
 
 
 @njit(cache=True, parallel=True)
-def _add_regularisation(gram, lam, x, out, nk, part):
-    """``out += lam G x`` per column; returns x . out."""
+def _gather_columns(lo, hi, buf, gram, lam, x, out, nk, part):
+    """``out = sum_m buf[m] + lam G x`` per column, the chunks added in chunk order; returns
+    x . out (both independent of the thread count)."""
     for m in prange(CHUNKS):
         acc = 0.0
         for q in range(m * nk // CHUNKS, (m + 1) * nk // CHUNKS):
+            v0 = v1 = v2 = v3 = v4 = 0.0
+            for c in range(CHUNKS):
+                if lo[c] <= q and q < hi[c]:
+                    v0 += buf[c, q, 0]
+                    v1 += buf[c, q, 1]
+                    v2 += buf[c, q, 2]
+                    v3 += buf[c, q, 3]
+                    v4 += buf[c, q, 4]
+            out[q, 0] = v0 + lam * _block(gram, x, q, 0)
+            out[q, 1] = v1 + lam * _block(gram, x, q, 1)
+            out[q, 2] = v2 + lam * _block(gram, x, q, 2)
+            out[q, 3] = v3 + lam * _block(gram, x, q, 3)
+            out[q, 4] = v4 + lam * _block(gram, x, q, 4)
             for a in range(NCOL):
-                out[q, a] += lam * _block(gram, x, q, a)
                 acc += x[q, a] * out[q, a]
         part[m, 0] = acc
     return _ordered(part, 0)
@@ -509,22 +583,22 @@ def _directions(p, ap, z, az, beta, nk):
 
 
 @njit(cache=True)
-def _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent, has_wall,
-                 ginv, gram, lam, nf, x, delta, out, part):
-    """``out = (A Pi A^T + lam G) x``, G the block diagonal of A A^T; returns x . out."""
-    apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, x, delta)
-    apply_columns(colptr, colent, klist, nk, has_wall, egeo, delta, out)
-    return _add_regularisation(gram, lam, x, out, nk, part)
+def _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, x, out, part):
+    """``out = (A Pi A^T + lam G) x``, G the block diagonal of A A^T; returns x . out.
+    ``rows``: the changing rows (see ``SurfaceCorrection.__call__``)."""
+    indptr, indices, kidx, row_b, rtype, mass, pos, centre, has_wall, tangent, ginv, nf = rows
+    _scatter_columns(indptr, indices, kidx, row_b, rtype, mass, pos, centre, has_wall, tangent,
+                     ginv, nf, x, lo, hi, buf, scratch, slot)
+    return _gather_columns(lo, hi, buf, gram, lam, x, out, nk, part)
 
 
 @njit(cache=True)
-def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr, colent,
-                  has_wall, ginv, gram, pinv, rhs, lam, nf, rtol, max_iter, y_last, vec, delta,
-                  part):
+def solve_columns(rows, klist, nk, gram, pinv, rhs, lam, rtol, max_iter, y_last, vec, lo, hi,
+                  buf, scratch, slot, part):
     """Preconditioned conjugate residuals on the regularised ``(A Pi A^T + lam G) y = rhs``
     (block-Jacobi P = G^-1), from the multipliers the same columns had last time
     (``y_last``, one row per fluid particle, updated here) or from zero where those leave a
-    larger residual; leaves ``delta = Pi A^T y``. Returns (iterations, relative residual
+    larger residual; leaves the multipliers in ``vec[0]``. Returns (iterations, relative residual
     |r|_P / |rhs|_P).
 
     Conjugate residuals, not conjugate gradients: they minimise the residual, so the column
@@ -539,6 +613,7 @@ def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr
     preconditioned spectrum lies in [lam, 1 + lam]), ``delta`` is a smooth function of the
     positions, and a defect the rows can reach is removed but for a share of about
     lam / (its singular value + lam)."""
+    kidx, nf = rows[2], rows[11]
     y, r, z, p, ap, az, pap = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
     for q in range(nk):
         for c in range(NCOL):
@@ -547,8 +622,7 @@ def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr
     it = 0
     res = 0.0
     if bb > 0.0:
-        _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent,
-                     has_wall, ginv, gram, lam, nf, y, delta, ap, part)
+        _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, y, ap, part)
         for q in range(nk):
             for c in range(NCOL):
                 r[q, c] = rhs[q, c] - ap[q, c]
@@ -562,8 +636,7 @@ def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr
             rz = bb
         res = math.sqrt(rz / bb)
         if res > rtol and max_iter > 0:
-            zaz = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr, colent,
-                               has_wall, ginv, gram, lam, nf, z, delta, az, part)
+            zaz = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
             for q in range(nk):
                 for c in range(NCOL):
                     p[q, c] = z[q, c]
@@ -578,9 +651,7 @@ def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr
                 res = math.sqrt(max(rz, 0.0) / bb)
                 if res <= rtol or it >= max_iter:
                     break
-                zaz_new = _regularised(indptr, eq, ewall, egeo, row_b, rtype, klist, nk, colptr,
-                                       colent, has_wall, ginv, gram, lam, nf, z, delta, az,
-                                       part)
+                zaz_new = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
                 _directions(p, ap, z, az, zaz_new / zaz, nk)
                 zaz = zaz_new
     else:
@@ -594,20 +665,7 @@ def solve_columns(indptr, eq, ewall, egeo, kidx, row_b, rtype, klist, nk, colptr
     for q in range(nk):
         for c in range(NCOL):
             y_last[klist[q], c] = y[q, c]
-    apply_rows(indptr, eq, ewall, egeo, row_b, rtype, ginv, nf, y, delta)
     return it, res
-
-
-@njit(cache=True, parallel=True)
-def add_changes(indptr, indices, kidx, row_b, nf, delta, values):
-    """B' = B + delta on the changing entries."""
-    for i in prange(nf):
-        if row_b[i] == 0:
-            continue
-        for e in range(indptr[i], indptr[i + 1]):
-            if kidx[indices[e]] >= 0:
-                values[e, 0] += delta[e, 0]
-                values[e, 1] += delta[e, 1]
 
 
 class SurfaceCorrection:
@@ -635,22 +693,26 @@ class SurfaceCorrection:
         self.y_last = np.zeros((nf, NCOL))  # each particle's column multipliers, last step
         self.rhs = np.zeros((nf, NCOL))
         self.vec = np.zeros((7, nf, NCOL))  # y, r, z, p, A p, A z, P A p
+        self.lo = np.zeros(CHUNKS, dtype=np.int64)
+        self.hi = np.zeros(CHUNKS, dtype=np.int64)
+        self.buf = np.zeros((CHUNKS, nf, NCOL))  # each row chunk's share of A Pi A^T x
+        self._row_scratch(64)
         self._entries(capacity)
         self.last = (0, 0.0, 0)
+
+    def _row_scratch(self, longest):
+        self.scratch = np.zeros((CHUNKS, longest, 6))
+        self.slot = np.zeros((CHUNKS, longest), dtype=np.int64)
 
     def _entries(self, cap):
         self.colent = np.zeros(cap, dtype=np.int64)
         self.erow = np.zeros(cap, dtype=np.int64)
-        self.delta = np.zeros((cap, 2))
-        self.eq = np.zeros(cap, dtype=np.int64)
-        self.ewall = np.zeros(cap, dtype=np.int8)
-        self.egeo = np.zeros((cap, 5))
 
     def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter):
         """Change B's values in place (see the module docstring). Returns (iterations,
         relative residual of the column conditions, columns changed)."""
         nf = self.nf
-        if B.capacity > self.delta.shape[0]:
+        if B.capacity > self.colent.shape[0]:
             self._entries(B.capacity)
         column_moments(B.indptr, B.indices, B.values, mass, pos, mask, nf, self.cs, self.tm)
         wall_tangents(pairs, mass, rho, nf, self.has_wall, self.tangent)
@@ -666,13 +728,15 @@ class SurfaceCorrection:
         rhs = self.rhs
         column_setup(self.colptr, self.colent, self.erow, self.klist, nk, mass, pos,
                      self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
-        entry_geometry(B.indptr, B.indices, self.kidx, self.row_b, mass, pos, self.has_wall,
-                       self.tangent, self.centre, nf, self.eq, self.ewall, self.egeo)
-        it, res = solve_columns(B.indptr, self.eq, self.ewall, self.egeo, self.kidx, self.row_b,
-                                self.rtype, self.klist, nk, self.colptr, self.colent,
-                                self.has_wall, self.ginv, self.gram, self.pinv, rhs, lam, nf,
-                                rtol, max_iter, self.y_last, self.vec, self.delta,
-                                self.part)
-        add_changes(B.indptr, B.indices, self.kidx, self.row_b, nf, self.delta, B.values)
+        longest = _longest_row(B.indptr, nf)
+        if longest > self.slot.shape[1]:
+            self._row_scratch(longest + longest // 4)
+        rows = (B.indptr, B.indices, self.kidx, self.row_b, self.rtype, mass, pos, self.centre,
+                self.has_wall, self.tangent, self.ginv, nf)
+        _column_bands(B.indptr, B.indices, self.kidx, self.row_b, nf, nk, self.lo, self.hi)
+        it, res = solve_columns(rows, self.klist, nk, self.gram, self.pinv, rhs, lam, rtol,
+                                max_iter, self.y_last, self.vec, self.lo, self.hi, self.buf,
+                                self.scratch, self.slot, self.part)
+        add_changes(rows, self.vec[0], B.values)
         self.last = (it, res, nk)
         return self.last
