@@ -84,7 +84,7 @@ def main(argv=None) -> int:
           "| mean iterations per step (projection/correction) |")
     print("|---|---|---|---|---|---|---|")
     for s, n, p, e, loss, w, it in rows:
-        print(f"| {s} | {n} | {p:.4f} | {e:+.1f} % | {loss:.0f} % | {w:.1f} | {it} |")
+        print(f"| {s} | {n} | {p:.4f} | {e:+.1f} % | {loss:.1f} % | {w:.1f} | {it} |")
 
     import matplotlib
     matplotlib.use("Agg")
