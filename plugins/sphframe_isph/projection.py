@@ -16,9 +16,9 @@ map about rest has no growing mode.
 the grid-scale penalty's row stacked as one more component of each entry) is assembled every
 step in numba into reused arrays (:class:`sphframe.linalg.BlockRows`) and the normal equations
 are solved by conjugate gradients (:func:`sphframe.linalg.solve_normal`), one pass over B per
-iteration, warm-started from the last pressure, preconditioned by Jacobi, or with
-``coarse_cell_over_dx`` > 0 by Jacobi plus an exact coarse-space correction over square cells
-of that side (:mod:`sphframe.coarse`).
+iteration, warm-started from the last pressure, preconditioned by Jacobi plus an exact
+coarse-space correction over square cells of side ``coarse_cell_over_dx`` (4 dx;
+:mod:`sphframe.coarse`), or by Jacobi alone with ``coarse_cell_over_dx = 0``.
 
 ``formulation = "ppe"`` (the ``ppe`` scheme) solves instead the consistent pressure Poisson
 equation sum_j K_ij (P_i - P_j - G_i(P) . r_ij) = D(v**)_i / dt, with Shao & Lo's K_ij and the
@@ -385,10 +385,10 @@ class PressureProjection(Operator):
                             "('ppe' needs 1e-6, as the ppe scheme sets)", gt=0.0, le=0.1),
         "max_iterations": Param(5000, "solver iterations at most; more stops the run", int,
                                 ge=1),
-        "coarse_cell_over_dx": Param(0.0, "'orthogonal' only: side of the square cells [dx] "
+        "coarse_cell_over_dx": Param(4.0, "'orthogonal' only: side of the square cells [dx] "
                                      "whose unknowns form one group of the two-level "
-                                     "preconditioner's coarse space (sphframe.coarse), e.g. "
-                                     "4; 0 = Jacobi alone", ge=0.0),
+                                     "preconditioner's coarse space (sphframe.coarse); "
+                                     "0 = Jacobi alone", ge=0.0),
     }
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("pressure", "free_surface", "pressure_acceleration")
