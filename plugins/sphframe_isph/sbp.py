@@ -346,14 +346,18 @@ def _entry(i, k, q, mi, pos, has_wall, tangent, x):
 
 @njit(cache=True, inline="always")
 def _row_coefficients(i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent,
-                      ginv, x):
-    """Row i's projection onto the changes that keep it linear-exact: the coefficients
-    (c00, c01, c02, c10, c11, c12) of the part removed from each entry's share z,
-    ``delta_e = z_e - (c_0 . u_e, c_1 . u_e)`` with u_e = (u0, r_k - r_ref)."""
+                      ginv, x, s, sq):
+    """Row i's projection onto the changes that keep it linear-exact. Records, for each of its
+    entries in K in turn, the share z = m_i A_e^T x (``s[n, 0:2]``), u_e = r_k - r_ref
+    (``s[n, 2:4]``), the column's geometry (a, b) (``s[n, 4:6]``) and its column (``sq[n]``,
+    ``-1 - q`` for a wall column); returns (n, u0, c00, c01, c02, c10, c11, c12), the
+    coefficients of the part the projection removes: ``delta_n = z_n - (c_0 . u, c_1 . u)``
+    with u = (u0, u_e)."""
     u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
     mi = mass[i]
     r0, r1 = centre[i, 0], centre[i, 1]
     f00 = f01 = f02 = f10 = f11 = f12 = 0.0
+    n = 0
     for e in range(indptr[i], indptr[i + 1]):
         k = indices[e]
         q = kidx[k]
@@ -368,8 +372,16 @@ def _row_coefficients(i, indptr, indices, kidx, rtype, mass, pos, centre, has_wa
         f10 += u0 * z1
         f11 += u1 * z1
         f12 += u2 * z1
+        s[n, 0] = z0
+        s[n, 1] = z1
+        s[n, 2] = u1
+        s[n, 3] = u2
+        s[n, 4] = a
+        s[n, 5] = b
+        sq[n] = q if has_wall[k] == 0 else -1 - q
+        n += 1
     g = ginv[i]
-    return (u0,
+    return (n, u0,
             g[0, 0] * f00 + g[0, 1] * f01 + g[0, 2] * f02,
             g[1, 0] * f00 + g[1, 1] * f01 + g[1, 2] * f02,
             g[2, 0] * f00 + g[2, 1] * f01 + g[2, 2] * f02,
@@ -379,28 +391,28 @@ def _row_coefficients(i, indptr, indices, kidx, rtype, mass, pos, centre, has_wa
 
 
 @njit(cache=True, parallel=True)
-def add_changes(rows, y, values):
+def add_changes(rows, y, values, scratch, slot):
     """``B' = B + Pi A^T y`` on the changing entries: each entry's share of the column
     conditions' multipliers ``y``, projected row by row onto the changes that keep the row's
     linear exactness (none on a frozen row)."""
     indptr, indices, kidx, row_b, rtype, mass, pos, centre, has_wall, tangent, ginv, nf = rows
-    for i in prange(nf):
-        if row_b[i] == 0 or rtype[i] == ROW_FROZEN:
-            continue
-        u0, c00, c01, c02, c10, c11, c12 = _row_coefficients(
-            i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent, ginv, y)
-        mi = mass[i]
-        r0, r1 = centre[i, 0], centre[i, 1]
-        for e in range(indptr[i], indptr[i + 1]):
-            k = indices[e]
-            q = kidx[k]
-            if q < 0:
+    for m in prange(CHUNKS):
+        s = scratch[m]
+        sq = slot[m]
+        for i in range(m * nf // CHUNKS, (m + 1) * nf // CHUNKS):
+            if row_b[i] == 0 or rtype[i] == ROW_FROZEN:
                 continue
-            a, b, z0, z1 = _entry(i, k, q, mi, pos, has_wall, tangent, y)
-            u1 = pos[k, 0] - r0
-            u2 = pos[k, 1] - r1
-            values[e, 0] += z0 - (c00 * u0 + c01 * u1 + c02 * u2)
-            values[e, 1] += z1 - (c10 * u0 + c11 * u1 + c12 * u2)
+            n, u0, c00, c01, c02, c10, c11, c12 = _row_coefficients(
+                i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent, ginv, y,
+                s, sq)
+            t = 0
+            for e in range(indptr[i], indptr[i + 1]):
+                if kidx[indices[e]] < 0:
+                    continue
+                u1, u2 = s[t, 2], s[t, 3]
+                values[e, 0] += s[t, 0] - (c00 * u0 + c01 * u1 + c02 * u2)
+                values[e, 1] += s[t, 1] - (c10 * u0 + c11 * u1 + c12 * u2)
+                t += 1
 
 
 @njit(cache=True)
@@ -447,40 +459,10 @@ def _scatter_columns(indptr, indices, kidx, row_b, rtype, mass, pos, centre, has
         for i in range(m * nf // CHUNKS, (m + 1) * nf // CHUNKS):
             if row_b[i] == 0 or rtype[i] == ROW_FROZEN:
                 continue
-            u0 = 1.0 if rtype[i] == ROW_FULL else 0.0
+            n, u0, c00, c01, c02, c10, c11, c12 = _row_coefficients(
+                i, indptr, indices, kidx, rtype, mass, pos, centre, has_wall, tangent, ginv, x,
+                s, sq)
             mi = mass[i]
-            r0, r1 = centre[i, 0], centre[i, 1]
-            f00 = f01 = f02 = f10 = f11 = f12 = 0.0
-            n = 0
-            for e in range(indptr[i], indptr[i + 1]):
-                k = indices[e]
-                q = kidx[k]
-                if q < 0:
-                    continue
-                a, b, z0, z1 = _entry(i, k, q, mi, pos, has_wall, tangent, x)
-                u1 = pos[k, 0] - r0
-                u2 = pos[k, 1] - r1
-                f00 += u0 * z0
-                f01 += u1 * z0
-                f02 += u2 * z0
-                f10 += u0 * z1
-                f11 += u1 * z1
-                f12 += u2 * z1
-                s[n, 0] = z0
-                s[n, 1] = z1
-                s[n, 2] = u1
-                s[n, 3] = u2
-                s[n, 4] = a
-                s[n, 5] = b
-                sq[n] = q if has_wall[k] == 0 else -1 - q
-                n += 1
-            g = ginv[i]
-            c00 = g[0, 0] * f00 + g[0, 1] * f01 + g[0, 2] * f02
-            c01 = g[1, 0] * f00 + g[1, 1] * f01 + g[1, 2] * f02
-            c02 = g[2, 0] * f00 + g[2, 1] * f01 + g[2, 2] * f02
-            c10 = g[0, 0] * f10 + g[0, 1] * f11 + g[0, 2] * f12
-            c11 = g[1, 0] * f10 + g[1, 1] * f11 + g[1, 2] * f12
-            c12 = g[2, 0] * f10 + g[2, 1] * f11 + g[2, 2] * f12
             for t in range(n):
                 u1, u2, a, b = s[t, 2], s[t, 3], s[t, 4], s[t, 5]
                 x0 = mi * (s[t, 0] - (c00 * u0 + c01 * u1 + c02 * u2))
@@ -737,6 +719,6 @@ class SurfaceCorrection:
         it, res = solve_columns(rows, self.klist, nk, self.gram, self.pinv, rhs, lam, rtol,
                                 max_iter, self.y_last, self.vec, self.lo, self.hi, self.buf,
                                 self.scratch, self.slot, self.part)
-        add_changes(rows, self.vec[0], B.values)
+        add_changes(rows, self.vec[0], B.values, self.scratch, self.slot)
         self.last = (it, res, nk)
         return self.last
