@@ -1,7 +1,8 @@
 """Benchmarks of the default scheme (implicit projection, adaptive dt). Never part of the tests.
 
     python bench/bench_default.py scaling [--steps 30] [--scheme projection] [--coarse-cell-over-dx 4]
-    python bench/bench_default.py coldstart               # empty numba cache -> first step
+    python bench/bench_default.py coldstart               # empty numba cache -> first step,
+                                                          # compile time per dispatcher
     python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
     python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
     python bench/bench_default.py preconditioner [--dx 0.01] [--tf 0.5] [--repeat 2]
@@ -33,6 +34,20 @@ RESULTS = HERE / "results"
 
 CHILD = r"""
 import json, resource, sys, time
+from numba.core import event
+compile_s, stack = {}, []
+class Compiles(event.Listener):  # each dispatcher's own compile time, its callees' taken out
+    def on_start(self, e):
+        stack.append([time.perf_counter(), 0.0])
+    def on_end(self, e):
+        f = e.data["dispatcher"].py_func
+        start, callees = stack.pop()
+        took = time.perf_counter() - start
+        name = f.__module__ + "." + f.__qualname__
+        compile_s[name] = compile_s.get(name, 0.0) + took - callees
+        if stack:
+            stack[-1][1] += took
+event.register("numba:compile", Compiles())
 t0 = time.perf_counter()
 import sphframe
 over = json.loads(sys.argv[1])
@@ -46,6 +61,8 @@ s = sim.run()
 s["import_and_setup_s"] = t_setup
 s["process_s"] = time.perf_counter() - t0
 s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+s["compile_s"] = {"dispatchers": len(compile_s), "total": sum(compile_s.values()),
+                  "largest": sorted(compile_s.items(), key=lambda kv: -kv[1])[:8]}
 print("RESULT " + json.dumps(s))
 """
 
@@ -120,6 +137,7 @@ def scaling(args):
     ax[1].set_ylabel("iterations per step")
     ax[1].legend()
     solver = ("" if args.coarse_cell_over_dx is None
+              else ", Jacobi CG" if args.coarse_cell_over_dx == 0
               else f", two-level CG (coarse cells {args.coarse_cell_over_dx:g} dx)")
     fig.suptitle(f"{args.scheme} scheme{solver}, dam break, first {args.steps} steps, 2 threads")
     fig.tight_layout()
@@ -136,7 +154,7 @@ def coldstart(args):
             r = child(base(tmp, **{"run.max_steps": 1, "particles.dx_m": 0.01}), env)
             out[label] = {"import_and_setup_s": r["import_and_setup_s"],
                           "first_step_s": r["first_step_s"], "process_s": r["process_s"],
-                          "cpu_steal_pct": r["cpu_steal_pct"]}
+                          "cpu_steal_pct": r["cpu_steal_pct"], "compile_s": r["compile_s"]}
             print(label, out[label], flush=True)
         shutil.rmtree(cache, ignore_errors=True)
     save("coldstart", out)
