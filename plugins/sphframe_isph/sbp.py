@@ -221,9 +221,9 @@ def row_projectors(indptr, indices, kidx, row_b, pairs, mask, pos, nf, rtype, ce
 
 
 @njit(cache=True)
-def column_index(indptr, indices, kidx, nk, nf, colptr, colent, cursor, erow):
-    """The changing entries grouped by their column in K (CSC: ``colent[colptr[q]:
-    colptr[q + 1]]``), for the parallel column sums, and the row of each (``erow``)."""
+def column_index(indptr, indices, kidx, nk, nf, colptr, colrow, cursor):
+    """The rows of each K column's entries, in row order (``colrow[colptr[q]:colptr[q + 1]]``),
+    for the parallel column sums."""
     for q in range(nk + 1):
         colptr[q] = 0
     for i in range(nf):
@@ -239,13 +239,12 @@ def column_index(indptr, indices, kidx, nk, nf, colptr, colent, cursor, erow):
         for e in range(indptr[i], indptr[i + 1]):
             q = kidx[indices[e]]
             if q >= 0:
-                colent[cursor[q]] = e
+                colrow[cursor[q]] = i
                 cursor[q] += 1
-                erow[e] = i
 
 
 @njit(cache=True, parallel=True)
-def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, cs, tm, rhs,
+def column_setup(colptr, colrow, klist, nk, mass, pos, has_wall, tangent, cs, tm, rhs,
                  gram, pinv):
     """Each K column's defect (``rhs``: minus its column sum and trace-free moment, or minus
     the column sum along the wall), the Gram matrix of its conditions over its entries
@@ -263,7 +262,7 @@ def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, 
             rhs[q, 0] = -(t0 * cs[k, 0] + t1 * cs[k, 1])
             g = 0.0
             for s in range(colptr[q], colptr[q + 1]):
-                w = mass[erow[colent[s]]]
+                w = mass[colrow[s]]
                 g += w * w * (t0 * t0 + t1 * t1)
             gram[q, 0, 0] = g
             pinv[q, 0, 0] = 1.0 / g if g > 0.0 else 0.0
@@ -275,7 +274,7 @@ def column_setup(colptr, colent, erow, klist, nk, mass, pos, has_wall, tangent, 
         rhs[q, 4] = -(tm[k, 0] - tm[k, 3])
         s0 = s1 = s2 = s00 = s01 = s11 = 0.0
         for s in range(colptr[q], colptr[q + 1]):
-            i = erow[colent[s]]
+            i = colrow[s]
             w2 = mass[i] * mass[i]
             d0 = pos[i, 0] - pos[k, 0]
             d1 = pos[i, 1] - pos[k, 1]
@@ -687,14 +686,13 @@ class SurfaceCorrection:
         self.slot = np.zeros((CHUNKS, longest), dtype=np.int64)
 
     def _entries(self, cap):
-        self.colent = np.zeros(cap, dtype=np.int64)
-        self.erow = np.zeros(cap, dtype=np.int64)
+        self.colrow = np.zeros(cap, dtype=np.int64)
 
     def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter):
         """Change B's values in place (see the module docstring). Returns (iterations,
         relative residual of the column conditions, columns changed)."""
         nf = self.nf
-        if B.capacity > self.colent.shape[0]:
+        if B.capacity > self.colrow.shape[0]:
             self._entries(B.capacity)
         column_moments(B.indptr, B.indices, B.values, mass, pos, mask, nf, self.cs, self.tm)
         wall_tangents(pairs, mass, rho, nf, self.has_wall, self.tangent)
@@ -705,10 +703,10 @@ class SurfaceCorrection:
             return self.last
         row_projectors(B.indptr, B.indices, self.kidx, self.row_b, pairs, mask, pos, nf,
                        self.rtype, self.centre, self.ginv)
-        column_index(B.indptr, B.indices, self.kidx, nk, nf, self.colptr, self.colent,
-                     self.cursor, self.erow)
+        column_index(B.indptr, B.indices, self.kidx, nk, nf, self.colptr, self.colrow,
+                     self.cursor)
         rhs = self.rhs
-        column_setup(self.colptr, self.colent, self.erow, self.klist, nk, mass, pos,
+        column_setup(self.colptr, self.colrow, self.klist, nk, mass, pos,
                      self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
         longest = _longest_row(B.indptr, nf)
         if longest > self.slot.shape[1]:
