@@ -6,6 +6,7 @@ tests/test_validation.py. Never part of the tests.
 
     python bench/solver_settings.py --variant smoothing=0.01,coarse_cell_over_dx=0 \\
         --variant smoothing=0.01 --variant smoothing=0.03 --variant smoothing=0.1
+    python bench/solver_settings.py --variant time.cfl=0.3 --variant time.cfl=0.45
 """
 
 from __future__ import annotations
@@ -31,10 +32,12 @@ def _validation_module():
 
 
 def measure(tv, keys: dict) -> dict:
-    """The three cases with ``steps.pressure_projection`` = ``keys``."""
+    """The three cases with ``keys``: a plain key is one of ``steps.pressure_projection``, a
+    dotted one (``time.cfl``) a case key of its own."""
     import sphframe
 
-    over = {"steps__pressure_projection": keys}
+    over = {k.replace(".", "__"): v for k, v in keys.items() if "." in k}
+    over["steps__pressure_projection"] = {k: v for k, v in keys.items() if "." not in k}
     iters = "pressure_projection.iterations"
     with tempfile.TemporaryDirectory() as tmp:
         wave = tv.StandingWave(1.0, 0.5, 0.01)
@@ -49,7 +52,7 @@ def measure(tv, keys: dict) -> dict:
         e = res.summary["energy"]
         i15 = int(np.argmin(np.abs(np.array(e["t_s"]) - 1.5)))
         row.update(arrival=hit * math.sqrt(G / 0.6), e15=e["E_over_E0"][i15],
-                   max_e=e["max_E_over_E0"], dam_its=res.summary["solver"][iters]["mean"],
+                   max_e=e["max_E_over_E0"], dam_its=res.summary["solver"][iters]["mean"], dam_steps=res.summary["steps"],
                    status=res.summary["status"])
         res, rec = tv._run("martin_moyce", Path(tmp) / "mm", tf=0.35, dx=0.02, **over)
         blk = res.case["fluid"]["blocks"][0]
@@ -66,20 +69,22 @@ def measure(tv, keys: dict) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", action="append", required=True, metavar="KEY=V[,KEY=V]",
-                    help="steps.pressure_projection keys of one variant")
+                    help="one variant: steps.pressure_projection keys, or dotted case keys "
+                         "(time.cfl=0.45)")
     args = ap.parse_args(argv)
     from sphframe.case import parse_value
 
     tv = _validation_module()
     print("| variant | wave period vs theory | amplitude lost per period | wave CG its "
-          "| dam break arrival | E/E0 at 1.5 s | max E/E0 | dam break CG its | M&M error |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| dam break arrival | E/E0 at 1.5 s | max E/E0 | dam break CG its | dam break steps "
+          "| M&M error |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for v in args.variant:
         keys = {k: parse_value(x) for k, x in (kv.split("=", 1) for kv in v.split(","))}
         r = measure(tv, keys)
         print(f"| {v} | {r['period_pct']:+.2f} % | {r['loss_pct']:.2f} % | {r['wave_its']:.1f} "
               f"| {r['arrival']:.3f} | {r['e15']:.3f} | {r['max_e']:.4f} | {r['dam_its']:.1f} "
-              f"| {r['mm_err_pct']:.2f} % |", flush=True)
+              f"| {r['dam_steps']} | {r['mm_err_pct']:.2f} % |", flush=True)
     return 0
 
 

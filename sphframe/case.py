@@ -34,7 +34,7 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
                       "'fixed': dt = dt_s throughout", str, choices=("adaptive", "fixed")),
         "dt_s": Param(5e-4, "the time step with step = 'fixed'; with 'adaptive' the first "
                             "step at most", gt=0.0),
-        "cfl": Param(0.3, "C_cfl: dt <= C_cfl h / |v|max (advection)", gt=0.0, le=1.0),
+        "cfl": Param(0.4, "C_cfl: dt <= C_cfl h / |v|max (advection)", gt=0.0, le=1.0),
         "viscous": Param(0.125, "C_visc: dt <= C_visc h^2 / nu_max (explicit viscosity)",
                          gt=0.0, le=1.0),
         "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the largest of "

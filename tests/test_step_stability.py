@@ -99,7 +99,7 @@ def test_projection_is_at_rest(projection_jacobian):
 
 def test_projection_step_has_no_growing_mode(projection_jacobian):
     # at a small step and at the step the default takes at rest (time.dt_max_s): measured
-    # 1 + 3.6e-10 at 5e-4 s and 1 + 7.6e-9 at 3e-3 s. At rest the surface correction's
+    # 1 + 1.8e-10 at 5e-4 s and 1 + 1.1e-8 at 3e-3 s. At rest the surface correction's
     # warm-started, regularised column solve changes smoothly with the positions
     # (unregularised, a mode grew at rest).
     jac, sim = projection_jacobian

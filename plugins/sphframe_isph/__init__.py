@@ -72,9 +72,12 @@ PROJECTION = Scheme(
 #: (xsph.velocity_epsilon = 0.01) damps them. Without the defect's braking either, a jet
 #: particle sliding up a wall is held up by the static walls' hydrostatic extrapolation and
 #: climbs too high: films of fewer than 5 fluid neighbours give the walls no pressure (a
-#: particle at rest has 7 or more).
+#: particle at rest has 7 or more). The grid-scale penalty is ten times the plain
+#: projection's: with the two-level preconditioner it sets the CG iterations, and beta = 0.1
+#: halves them (55 -> 24 a step in the dam break at dx = 0.01 m) at no cost in wave damping
+#: when converged (period +3.1 % instead of +2.8 %, docs/method.md).
 DEFAULT = PROJECTION.variant(
-    step_params={"pressure_projection": {"surface_correction": True},
+    step_params={"pressure_projection": {"surface_correction": True, "smoothing": 0.1},
                  "pressure_correction": {"gradient": "projection"},
                  "xsph": {"velocity_epsilon": 0.01}},
     boundary_params={"tank": {"film_fluid_neighbours": 5}},
