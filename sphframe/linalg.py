@@ -17,6 +17,10 @@ thread count. Extra components of an entry are extra rows (a penalty stacked wit
 gradient). Columns can be frozen through a mask (fixed at zero, e.g. Dirichlet pressures),
 and a column with no entries is frozen automatically, so the system of a splash never
 becomes singular through an isolated particle.
+
+What runs every iteration runs in parallel; what runs once a solve (inverting the
+diagonal, freezing columns) is serial: it takes microseconds, and a ``parallel=True`` kernel
+costs numba 0.3-0.6 s more to compile on a cold cache (docs/performance.md, "Cold start").
 """
 
 from __future__ import annotations
@@ -163,11 +167,11 @@ def _scatter_transpose(indptr, indices, values, weight, y, square, lo, hi, buf):
                 buf[k, indices[e]] += w * d
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _invert_diagonal(diag, mask):
     """Jacobi preconditioner; a column without entries is frozen (the system of a splash
     never turns singular through an isolated particle)."""
-    for c in prange(diag.shape[0]):
+    for c in range(diag.shape[0]):
         if diag[c] > 0.0 and mask[c] != 0:
             diag[c] = 1.0 / diag[c]
         else:
@@ -214,9 +218,9 @@ def _direction(p, z, beta):
         p[i] = z[i] + beta * p[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _freeze(x, mask):
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         if mask[i] == 0:
             x[i] = 0.0
 

@@ -8,7 +8,10 @@ and W(r_ij), computed once per set of positions), and writes into a preallocated
 gradient with respect to ``r_i``; masses in kg (per metre in 2-D), densities kg/m^3.
 Each target is computed independently with a fixed neighbour order, so results do not depend on
 the number of threads. Sums are kept in scalars for up to three components (dim <= 3) so the
-compiler holds them in registers.
+compiler holds them in registers. Pair loops run in parallel (``prange``); per-particle updates
+with a few operations each (``axpy``, ``add_uniform``, ``limit_correction``) are serial, since a
+``parallel=True`` kernel costs 0.3-0.6 s more to compile on a cold cache and gains nothing at
+these sizes.
 """
 
 from __future__ import annotations
@@ -350,20 +353,20 @@ def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
         _store(out, i, dim, u0 + eps * s0, u1 + eps * s1, u2 + eps * s2)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def axpy(y, a, x, i0, i1):
     """``y[i] += a x[i]`` for rows i in [i0, i1) (vectors or scalars)."""
     yf = y.reshape(y.shape[0], -1)
     xf = x.reshape(x.shape[0], -1)
-    for i in prange(i0, i1):
+    for i in range(i0, i1):
         for k in range(yf.shape[1]):
             yf[i, k] += a * xf[i, k]
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def add_uniform(y, c, scale, i0, i1):
     """``y[i, :] += scale * c`` for rows in [i0, i1) (e.g. gravity times dt)."""
-    for i in prange(i0, i1):
+    for i in range(i0, i1):
         for k in range(y.shape[1]):
             y[i, k] += scale * c[k]
 
@@ -450,7 +453,7 @@ def gradient_correction_matrix(pairs, mass, rho, i0, i1, j0, j1, out):
         _invert_in_place(out[i], dim)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def limit_correction(corr, max_gain, i0, i1):
     """Replace correction matrices that amplify by more than ``max_gain`` (their Frobenius norm
     above ``max_gain * sqrt(dim)``) with the identity; returns how many were replaced.
@@ -464,7 +467,7 @@ def limit_correction(corr, max_gain, i0, i1):
     dim = corr.shape[1]
     limit = max_gain * max_gain * dim
     replaced = 0
-    for i in prange(i0, i1):
+    for i in range(i0, i1):
         s = 0.0
         for a in range(dim):
             for b in range(dim):

@@ -7,7 +7,7 @@ kind (see :data:`KIND_NAMES`). Operators loop over index ranges, never over mask
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 #: Particle kinds, as written to the ``kind`` output field.
 FLUID = 0
@@ -115,9 +115,9 @@ class Particles:
         return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _gather_rows(src, order, dst):
-    for i in prange(order.shape[0]):
+    for i in range(order.shape[0]):
         for k in range(src.shape[1]):
             dst[i, k] = src[order[i], k]
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from . import geometry
 from .case import to_toml
@@ -35,7 +35,7 @@ log = logging.getLogger("sphframe")
 BYTES_PER_PARTICLE = 4000
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _health(pos, vel, vel_n, rho, n_fluid, lo, hi, dt):
     """(bad count, outside count, max |v|, min rho, max rho, max |v - v_n| / dt) over the
     fluid block."""
@@ -46,7 +46,7 @@ def _health(pos, vel, vel_n, rho, n_fluid, lo, hi, dt):
     amax = 0.0
     rmin = np.inf
     rmax = -np.inf
-    for i in prange(n_fluid):
+    for i in range(n_fluid):
         v2 = 0.0
         a2 = 0.0
         out = 0
@@ -66,11 +66,11 @@ def _health(pos, vel, vel_n, rho, n_fluid, lo, hi, dt):
     return bad, outside, math.sqrt(vmax), rmin, rmax, math.sqrt(amax) / dt
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _mechanical_energy(pos, vel, mass, g, n_fluid):
     """sum over the fluid of m (|v|^2 / 2 - g . r) [J (per metre in 2-D)]."""
     e = 0.0
-    for i in prange(n_fluid):
+    for i in range(n_fluid):
         s = 0.0
         for k in range(pos.shape[1]):
             s += 0.5 * vel[i, k] * vel[i, k] - g[k] * pos[i, k]

@@ -282,12 +282,12 @@ def _interpolation(pairs, mass, rho, nf, i):
     return True, a, -u0 * a, -u1 * a, -u2 * a
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _target(vel, g_offset, inv_dt, nf, out):
     """v** / dt - G(offsets): what B P must match [Pa m^2/kg / m = m/s^2]; the penalty
     component's target is zero."""
     dim = vel.shape[1]
-    for i in prange(nf):
+    for i in range(nf):
         for k in range(dim):
             out[i, k] = vel[i, k] * inv_dt - g_offset[i, k]
         out[i, dim] = 0.0
@@ -308,16 +308,16 @@ def _acceleration(indptr, indices, values, x, mask, g_offset, nf, out):
                     out[i, k] += values[e, k] * x[j]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _penalty_scale(rho, scale, nf, out):
     """sqrt(beta) / (rho h) per row: weighted by m, the penalty beta m/(rho h)^2 |(I-S)P|^2."""
-    for i in prange(nf):
+    for i in range(nf):
         out[i] = scale / rho[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _unknowns(surface, count, min_neighbours, nf, mask):
-    for i in prange(nf):
+    for i in range(nf):
         mask[i] = 0 if (surface[i] > 0.5 or count[i] < min_neighbours) else 1
 
 

@@ -322,9 +322,9 @@ class XSPH(Operator):
         return p
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _central(pos, pos_n, v_new, v_n, dt, i0, i1):
-    for i in prange(i0, i1):
+    for i in range(i0, i1):
         for k in range(pos.shape[1]):
             pos[i, k] = pos_n[i, k] + 0.5 * dt * (v_new[i, k] + v_n[i, k])
 

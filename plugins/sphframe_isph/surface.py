@@ -8,7 +8,7 @@ import itertools
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from sphframe import FLUID
 from sphframe import operators as sph
@@ -22,10 +22,10 @@ def lattice_shepard(kernel, dx: float) -> float:
     return float(np.sum(kernel.w(r)) * dx ** kernel.dim)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def mark_surface(shepard, threshold, i0, i1, flag):
     """flag[i] = 1 where the kernel sum is below ``threshold``, else 0 (i in [i0, i1))."""
-    for i in prange(i0, i1):
+    for i in range(i0, i1):
         flag[i] = 1.0 if shepard[i] < threshold else 0.0
 
 
