@@ -52,7 +52,8 @@ def measure(tv, keys: dict) -> dict:
         e = res.summary["energy"]
         i15 = int(np.argmin(np.abs(np.array(e["t_s"]) - 1.5)))
         row.update(arrival=hit * math.sqrt(G / 0.6), e15=e["E_over_E0"][i15],
-                   max_e=e["max_E_over_E0"], dam_its=res.summary["solver"][iters]["mean"], dam_steps=res.summary["steps"],
+                   max_e=e["max_E_over_E0"], dam_its=res.summary["solver"][iters]["mean"],
+                   dam_steps=res.summary["steps"],
                    status=res.summary["status"])
         res, rec = tv._run("martin_moyce", Path(tmp) / "mm", tf=0.35, dx=0.02, **over)
         blk = res.case["fluid"]["blocks"][0]

@@ -240,8 +240,8 @@ def test_dam_break_paper_scheme(tmp_path):
 # ---------------------------------------------------------------- free fall
 # A 0.4 m x 0.4 m block released in mid-air falls freely: v = -g t everywhere and no pressure
 # (the reference is Newton). The paper's scheme does this exactly, and so does the default
-# through its summation-by-parts correction (vertical speeds spread 3.5e-4 with the shipped
-# regularisation). The plain projection's divergence, the adjoint of the corrected gradient, is
+# through its summation-by-parts correction (vertical speeds spread 3.1e-4 with the shipped
+# regularisation, |P| <= 2.2 Pa). The plain projection's divergence, the adjoint of the corrected gradient, is
 # not zero for a uniform velocity next to a free surface, so it builds up +-5 kPa and the
 # block's speeds spread by 25 % after 0.1 s: the same defect holds a collapsing column back
 # (docs/validation.md). Strict xfail: it reports itself if fixed.
