@@ -1,5 +1,5 @@
-"""What the projection's solver settings do to the validation numbers: for each variant of
-``steps.pressure_projection`` keys, the standing wave (period and amplitude loss against linear
+"""What the projection's solver settings do to the validation numbers: for each variant (of
+``steps.pressure_projection`` keys, or of any dotted case key), the standing wave (period and amplitude loss against linear
 theory, dx = 0.02 m, 4.5 s), the dam break (arrival at the far wall, E/E0 at 1.5 s, dx = 0.02 m,
 3 s) and Martin & Moyce (mean front error, dx = 0.02 m, 0.35 s), with the CG iterations, as in
 tests/test_validation.py. Never part of the tests.
@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from martin_moyce_resolution import mean_relative_error
 
 ROOT = Path(__file__).resolve().parent.parent
 G = 9.81
@@ -53,17 +54,12 @@ def measure(tv, keys: dict) -> dict:
         i15 = int(np.argmin(np.abs(np.array(e["t_s"]) - 1.5)))
         row.update(arrival=hit * math.sqrt(G / 0.6), e15=e["E_over_E0"][i15],
                    max_e=e["max_E_over_E0"], dam_its=res.summary["solver"][iters]["mean"],
-                   dam_steps=res.summary["steps"],
-                   status=res.summary["status"])
+                   dam_steps=res.summary["steps"])
         res, rec = tv._run("martin_moyce", Path(tmp) / "mm", tf=0.35, dx=0.02, **over)
         blk = res.case["fluid"]["blocks"][0]
         a = blk["hi_m"][0] - blk["lo_m"][0]
         T, Z = np.array(rec.t) * np.sqrt(2 * G / a), np.array(rec.front) / a
-        ref = np.loadtxt(tv.DATA / "martin_moyce_1952_n2_a2.25in.csv", delimiter=",",
-                         comments="#")
-        sel = (ref[:, 0] >= 0.5) & (ref[:, 0] <= 2.5)
-        row["mm_err_pct"] = 100 * float(np.mean(np.abs(np.interp(ref[sel, 0], T, Z)
-                                                       - ref[sel, 1]) / ref[sel, 1]))
+        row["mm_err_pct"] = 100 * mean_relative_error(T, Z)[0]
     return row
 
 
