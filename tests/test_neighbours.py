@@ -217,8 +217,9 @@ def test_verlet_reuse_gives_the_same_flow_as_rebuilding_every_step():
     # criterion ever let a pair inside 2h go missing, the two runs would differ by far more than
     # round-off (a kernel value near 2h is ~1e-7 of W(0)). Both solves are converged to the
     # end: the pair table's order changes the sums' round-off, and the default's surface
-    # correction, capped at 30 iterations a step, carries that on (3.4e-3 m apart after 300
-    # steps; converged, 2e-14 m).
+    # correction, capped at 15 iterations a step, carries that on (2e-9 m apart after 300
+    # steps; 3.4e-3 m before 21 December, when its start flipped between the last multipliers
+    # and zero; converged, 2e-14 m).
     import math
 
     import sphframe

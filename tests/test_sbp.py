@@ -126,9 +126,9 @@ def test_columns_are_summation_by_parts_when_solved_to_the_end(corrections, name
 
 @pytest.mark.parametrize("name, left", [("free_fall", 1e-3), ("dam_break", 2e-2)])
 def test_default_correction_removes_most_of_the_defect(corrections, name, left):
-    # the default's regularisation (1e-5) and its cap of 30 iterations a step, warm-started
+    # the default's regularisation (1e-5) and its cap of 15 iterations a step, warm-started
     # from the last step's multipliers, leave a small share: measured 3.5e-4 (free fall,
-    # after 0.05 s) and 4.4e-3 (the dam break at dx = 0.04 m, 0.2 s)
+    # after 0.05 s) and 6.7e-3 (the dam break at dx = 0.04 m, 0.2 s)
     c = corrections[name, "default"]
     inner0, _ = _column_conditions(c, c["before"])
     inner1, _ = _column_conditions(c, c["after"])

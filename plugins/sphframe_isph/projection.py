@@ -38,7 +38,7 @@ from sphframe import operators as sph
 from sphframe.coarse import CoarseSpace, geometric_groups
 from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
-from .sbp import SurfaceCorrection
+from .sbp import NCOL, SurfaceCorrection
 from .surface import correction_matrices, free_surface_marks
 
 
@@ -377,9 +377,12 @@ class PressureProjection(Operator):
         "surface_correction_rtol": Param(1e-6, "relative residual of the correction's column "
                                          "conditions at which its solver stops", gt=0.0,
                                          le=1.0),
-        "surface_correction_max_iterations": Param(30, "the correction's solver iterations "
-                                                   "at most (fewer leave part of the defect, "
-                                                   "never a wrong rest state)", int, ge=0),
+        "surface_correction_max_iterations": Param(15, "the correction's solver iterations "
+                                                   "a step at most, going on from the last "
+                                                   "step's multipliers (fewer leave part of "
+                                                   "the defect, never a wrong rest state; "
+                                                   "twice as many in a step where the last "
+                                                   "multipliers mislead it)", int, ge=0),
         "rtol": Param(1e-4, "relative residual at which the solver stops: |c - A P| / |c| of "
                             "the normal equations, or |b - L P| / |b| of the Poisson equation "
                             "('ppe' needs 1e-6, as the ppe scheme sets)", gt=0.0, le=0.1),
@@ -446,6 +449,9 @@ class PressureProjection(Operator):
             self.g_offset = np.zeros((nf, dim))
         if self.sbp:
             self.correction = SurfaceCorrection(nf, nf * 24)
+            # a particle field, so that the particle sort carries them along (not in frames:
+            # the VTU writer skips fields of 5 components)
+            p.declare("surface_multipliers", NCOL)
         self.mask = np.zeros(nf, dtype=np.int8)
         self.x = np.zeros(nf)
         self.c = np.zeros(nf)
@@ -519,7 +525,8 @@ class PressureProjection(Operator):
                                          self.ctx.dx_m, self.p["surface_band_tolerance"],
                                          self.p["surface_correction_regularisation"],
                                          self.p["surface_correction_rtol"],
-                                         self.p["surface_correction_max_iterations"])
+                                         self.p["surface_correction_max_iterations"],
+                                         p["surface_multipliers"][:nf])
             return it, res
         return 0, 0.0
 

@@ -574,13 +574,57 @@ def _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, x, out, part):
 
 
 @njit(cache=True)
+def _conjugate_residuals(rows, gram, pinv, rhs, lam, rtol, max_iter, bb, nk, vec, lo, hi, buf,
+                         scratch, slot, part):
+    """Preconditioned conjugate residuals on ``(A Pi A^T + lam G) y = rhs`` from the
+    multipliers in ``vec[0]`` (updated in place), at most ``max_iter`` iterations or until
+    |r|_P <= rtol |rhs|_P (``bb`` = |rhs|_P^2). Returns (iterations, |r|_P / |rhs|_P)."""
+    y, r, z, p, ap, az, pap = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, y, ap, part)
+    for q in range(nk):
+        for c in range(NCOL):
+            r[q, c] = rhs[q, c] - ap[q, c]
+    rz = _precondition(pinv, r, z, nk, part)
+    res = math.sqrt(rz / bb)
+    it = 0
+    if res > rtol and max_iter > 0:
+        zaz = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
+        for q in range(nk):
+            for c in range(NCOL):
+                p[q, c] = z[q, c]
+                ap[q, c] = az[q, c]
+        while it < max_iter:
+            apap = _precondition(pinv, ap, pap, nk, part)
+            if not (apap > 0.0 and zaz > 0.0):
+                break
+            alpha = zaz / apap
+            rz = _update(alpha, p, ap, pap, y, r, z, nk, part)
+            it += 1
+            res = math.sqrt(max(rz, 0.0) / bb)
+            if res <= rtol or it >= max_iter:
+                break
+            zaz_new = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
+            _directions(p, ap, z, az, zaz_new / zaz, nk)
+            zaz = zaz_new
+    return it, res
+
+
+@njit(cache=True)
 def solve_columns(rows, klist, nk, gram, pinv, rhs, lam, rtol, max_iter, y_last, vec, lo, hi,
                   buf, scratch, slot, part):
     """Preconditioned conjugate residuals on the regularised ``(A Pi A^T + lam G) y = rhs``
     (block-Jacobi P = G^-1), from the multipliers the same columns had last time
-    (``y_last``, one row per fluid particle, updated here) or from zero where those leave a
-    larger residual; leaves the multipliers in ``vec[0]``. Returns (iterations, relative residual
-    |r|_P / |rhs|_P).
+    (``y_last``, one row per fluid particle, updated here); again from zero if that leaves a
+    residual larger than the defect itself. Leaves the multipliers in ``vec[0]``. Returns
+    (iterations, relative residual |r|_P / |rhs|_P).
+
+    Always from the last multipliers, even where they start with more residual than zero
+    would: columns that join the band since the last step start with the changes their
+    neighbours' multipliers make in the rows they share, a local residual that a few
+    iterations remove, while the smooth part that takes many is carried over. In the dam
+    break at dx = 0.01 m (t = 0.4 s) the last multipliers start at 1.1-2.9 times the defect,
+    and 15 iterations end at 2.2-2.6 % of it (30 at 1.0-1.5 %), against 4.0-4.8 % for 30 from
+    zero (which is where the solve restarted when it chose by the starting residual).
 
     Conjugate residuals, not conjugate gradients: they minimise the residual, so the column
     conditions' defect never ends a step larger than it started. Stopped at their cap on a
@@ -595,7 +639,7 @@ def solve_columns(rows, klist, nk, gram, pinv, rhs, lam, rtol, max_iter, y_last,
     positions, and a defect the rows can reach is removed but for a share of about
     lam / (its singular value + lam)."""
     kidx, nf = rows[2], rows[11]
-    y, r, z, p, ap, az, pap = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    y, pap = vec[0], vec[6]
     for q in range(nk):
         for c in range(NCOL):
             y[q, c] = y_last[klist[q], c]
@@ -603,38 +647,15 @@ def solve_columns(rows, klist, nk, gram, pinv, rhs, lam, rtol, max_iter, y_last,
     it = 0
     res = 0.0
     if bb > 0.0:
-        _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, y, ap, part)
-        for q in range(nk):
-            for c in range(NCOL):
-                r[q, c] = rhs[q, c] - ap[q, c]
-        rz = _precondition(pinv, r, z, nk, part)
-        if not rz <= bb:  # the last multipliers are worse than none: start from zero
+        it, res = _conjugate_residuals(rows, gram, pinv, rhs, lam, rtol, max_iter, bb, nk, vec,
+                                       lo, hi, buf, scratch, slot, part)
+        if not res <= 1.0:  # a gradient worse than none: from zero instead
             for q in range(nk):
                 for c in range(NCOL):
                     y[q, c] = 0.0
-                    r[q, c] = rhs[q, c]
-                    z[q, c] = pap[q, c]
-            rz = bb
-        res = math.sqrt(rz / bb)
-        if res > rtol and max_iter > 0:
-            zaz = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
-            for q in range(nk):
-                for c in range(NCOL):
-                    p[q, c] = z[q, c]
-                    ap[q, c] = az[q, c]
-            while it < max_iter:
-                apap = _precondition(pinv, ap, pap, nk, part)
-                if not (apap > 0.0 and zaz > 0.0):
-                    break
-                alpha = zaz / apap
-                rz = _update(alpha, p, ap, pap, y, r, z, nk, part)
-                it += 1
-                res = math.sqrt(max(rz, 0.0) / bb)
-                if res <= rtol or it >= max_iter:
-                    break
-                zaz_new = _regularised(rows, gram, lam, nk, lo, hi, buf, scratch, slot, z, az, part)
-                _directions(p, ap, z, az, zaz_new / zaz, nk)
-                zaz = zaz_new
+            more, res = _conjugate_residuals(rows, gram, pinv, rhs, lam, rtol, max_iter, bb,
+                                             nk, vec, lo, hi, buf, scratch, slot, part)
+            it += more
     else:
         for q in range(nk):
             for c in range(NCOL):
@@ -671,7 +692,7 @@ class SurfaceCorrection:
         self.pinv = np.zeros((nf, NCOL, NCOL))
         self.gram = np.zeros((nf, NCOL, NCOL))
         self.part = np.zeros((CHUNKS, 2))
-        self.y_last = np.zeros((nf, NCOL))  # each particle's column multipliers, last step
+        self.y_last = np.zeros((nf, NCOL))  # multipliers when the caller keeps none
         self.rhs = np.zeros((nf, NCOL))
         self.vec = np.zeros((7, nf, NCOL))  # y, r, z, p, A p, A z, P A p
         self.lo = np.zeros(CHUNKS, dtype=np.int64)
@@ -688,10 +709,15 @@ class SurfaceCorrection:
     def _entries(self, cap):
         self.colrow = np.zeros(cap, dtype=np.int64)
 
-    def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter):
-        """Change B's values in place (see the module docstring). Returns (iterations,
-        relative residual of the column conditions, columns changed)."""
+    def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter,
+                 multipliers=None):
+        """Change B's values in place (see the module docstring). ``multipliers`` (nf x 5):
+        each fluid particle's column multipliers of the last step, the solve's start, updated
+        here; keep them in a particle field so that they follow the particles when these are
+        reordered (else an array of this object's own). Returns (iterations, relative
+        residual of the column conditions, columns changed)."""
         nf = self.nf
+        y_last = self.y_last if multipliers is None else multipliers
         if B.capacity > self.colrow.shape[0]:
             self._entries(B.capacity)
         column_moments(B.indptr, B.indices, B.values, mass, pos, mask, nf, self.cs, self.tm)
@@ -715,7 +741,7 @@ class SurfaceCorrection:
                 self.has_wall, self.tangent, self.ginv, nf)
         _column_bands(B.indptr, B.indices, self.kidx, self.row_b, nf, nk, self.lo, self.hi)
         it, res = solve_columns(rows, self.klist, nk, self.gram, self.pinv, rhs, lam, rtol,
-                                max_iter, self.y_last, self.vec, self.lo, self.hi, self.buf,
+                                max_iter, y_last, self.vec, self.lo, self.hi, self.buf,
                                 self.scratch, self.slot, self.part)
         add_changes(rows, self.vec[0], B.values, self.scratch, self.slot)
         self.last = (it, res, nk)
