@@ -24,11 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sphframe  # noqa: E402
+from dam_break_arrival import H_M, L_M  # noqa: E402
 from front import Front  # noqa: E402
 from martin_moyce_resolution import A_M, END_S, G, mean_relative_error  # noqa: E402
 
 KEY = "steps__pressure_projection__surface_correction_max_iterations"
-TANK_M, H_M = 3.22, 0.6
 
 
 def martin_moyce(dx, cap):
@@ -47,11 +47,9 @@ def dam_break(dx, cap):
         res = sphframe.run("dam_break", plugins=[rec], dx=dx, tf=3.0, out=out,
                            output__writers=[], output__progress=False, **{KEY: cap})
     s, e = res.summary, res.summary["energy"]
-    t, x = np.array(rec.t), np.array(rec.x)
-    hit = np.flatnonzero(x >= TANK_M)
     return {"status": s["status"], "steps": s["steps"], "stepping_s": s["stepping_s"],
             "max_E": e["max_E_over_E0"], "E_1.5": float(np.interp(1.5, e["t_s"], e["E_over_E0"])),
-            "arrival": t[hit[0]] * np.sqrt(G / H_M) if len(hit) else float("nan"),
+            "arrival": rec.reaches(L_M) * np.sqrt(G / H_M),
             "corrections": s["wall_corrections"],
             "deepest_dx": s["boundaries"]["tank"]["deepest_penetration_over_dx"],
             "residual": s["solver"]["pressure_projection.sbp_residual"]["mean"]}

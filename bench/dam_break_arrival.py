@@ -24,7 +24,7 @@ def arrival(dx, tf, cell, rtol):
                            output__writers=[], output__progress=False,
                            steps__pressure_projection={"coarse_cell_over_dx": cell,
                                                        "rtol": rtol})
-    hit = next((t for t, x in zip(front.t, front.x) if x >= L_M), math.nan)
+    hit = front.reaches(L_M)
     its = res.summary["solver"]["pressure_projection.iterations"]["mean"]
     return hit * math.sqrt(G / H_M), res.summary["steps"], its
 

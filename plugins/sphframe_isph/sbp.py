@@ -692,7 +692,6 @@ class SurfaceCorrection:
         self.pinv = np.zeros((nf, NCOL, NCOL))
         self.gram = np.zeros((nf, NCOL, NCOL))
         self.part = np.zeros((CHUNKS, 2))
-        self.y_last = np.zeros((nf, NCOL))  # multipliers when the caller keeps none
         self.rhs = np.zeros((nf, NCOL))
         self.vec = np.zeros((7, nf, NCOL))  # y, r, z, p, A p, A z, P A p
         self.lo = np.zeros(CHUNKS, dtype=np.int64)
@@ -710,14 +709,13 @@ class SurfaceCorrection:
         self.colrow = np.zeros(cap, dtype=np.int64)
 
     def __call__(self, B, pairs, mass, rho, pos, mask, dx, col_tol, lam, rtol, max_iter,
-                 multipliers=None):
+                 multipliers):
         """Change B's values in place (see the module docstring). ``multipliers`` (nf x 5):
         each fluid particle's column multipliers of the last step, the solve's start, updated
-        here; keep them in a particle field so that they follow the particles when these are
-        reordered (else an array of this object's own). Returns (iterations, relative
-        residual of the column conditions, columns changed)."""
+        here; the caller keeps them in a particle field, so that they follow the particles
+        when these are reordered. Returns (iterations, relative residual of the column
+        conditions, columns changed)."""
         nf = self.nf
-        y_last = self.y_last if multipliers is None else multipliers
         if B.capacity > self.colrow.shape[0]:
             self._entries(B.capacity)
         column_moments(B.indptr, B.indices, B.values, mass, pos, mask, nf, self.cs, self.tm)
@@ -741,7 +739,7 @@ class SurfaceCorrection:
                 self.has_wall, self.tangent, self.ginv, nf)
         _column_bands(B.indptr, B.indices, self.kidx, self.row_b, nf, nk, self.lo, self.hi)
         it, res = solve_columns(rows, self.klist, nk, self.gram, self.pinv, rhs, lam, rtol,
-                                max_iter, y_last, self.vec, self.lo, self.hi, self.buf,
+                                max_iter, multipliers, self.vec, self.lo, self.hi, self.buf,
                                 self.scratch, self.slot, self.part)
         add_changes(rows, self.vec[0], B.values, self.scratch, self.slot)
         self.last = (it, res, nk)
