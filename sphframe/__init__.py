@@ -5,8 +5,8 @@ SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 """
 
 from . import linalg, operators
-from .api import RunResult, prepare, run
-from .errors import CaseError, PluginError, RunAborted, StepFailed
+from .api import RunResult, prepare, resume, run
+from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
 from .interfaces import (Boundary, BoundarySet, Context, Operator, PressureMap, RheologyLaw,
                          Scheme, Writer)
 from .kernels import Kernel
@@ -18,7 +18,8 @@ from .plugins import Plugins, hookimpl
 __version__ = "0.1.0"
 
 __all__ = [
-    "run", "prepare", "RunResult", "CaseError", "PluginError", "RunAborted", "StepFailed",
+    "run", "resume", "prepare", "RunResult", "CaseError", "PluginError", "PluginFailed",
+    "RunAborted", "RunInterrupted", "StepFailed",
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
     "Writer",
     "Kernel", "NeighbourList", "Param", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",

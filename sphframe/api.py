@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from . import checkpoint, rundir
 from .case import _toml_value, apply_overrides, read_toml, resolve
 from .errors import CaseError, PluginError
 from .params import suggest
@@ -81,13 +83,13 @@ def _plugin_list(plugins):
     return (plugins,)
 
 
-def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = None,
-            plugins=(), entry_points: bool = True) -> Simulation:
-    """Load, layer and validate a case and build the :class:`Simulation` without running it.
+def load_case(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = None,
+              plugins=(), entry_points: bool = True) -> tuple[dict, Plugins, str]:
+    """Load, layer and validate a case: ``(resolved case, plugins, source name)``.
 
     ``overrides`` maps dotted keys (or the shortcuts ``tf``, ``dx``, ``dt``, ``out``,
-    ``threads``) to values; ``dt`` also sets ``time.step = "fixed"``. Raises :class:`CaseError` for bad input and
-    :class:`PluginError` when a plugin does not load; nothing is written.
+    ``threads``) to values; ``dt`` also sets ``time.step = "fixed"``. Raises
+    :class:`CaseError` for bad input and :class:`PluginError` when a plugin does not load.
     """
     if not isinstance(case, (Mapping, str, Path)):
         raise CaseError(repr(case), None, "a case is a path to a TOML file, the name of a "
@@ -108,8 +110,7 @@ def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = No
             dotted.setdefault("time.step", "fixed")
     try:
         raw = apply_overrides(raw, dotted, src)
-        resolved = resolve(raw, pl, src)
-        return Simulation(resolved, pl, src)
+        return resolve(raw, pl, src), pl, src
     except CaseError as e:
         new = _override_error(e, dotted)
         if new is e:
@@ -117,33 +118,95 @@ def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = No
         raise new from None
 
 
-def make_output_dir(sim: Simulation) -> None:
-    """Create the output folder now, so that a bad ``output.dir`` is a CaseError."""
-    try:
-        sim.out_dir.mkdir(parents=True, exist_ok=True)
-        probe = sim.out_dir / ".sphframe-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise CaseError(sim.source, "output.dir", f"value {str(sim.out_dir)!r}: cannot write "
-                        f"there: {e.strerror or e}") from None
+def prepare(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = None,
+            plugins=(), entry_points: bool = True) -> Simulation:
+    """Load, layer and validate a case (:func:`load_case`) and build the
+    :class:`Simulation` without running it; nothing is written.
+
+    Raises :class:`CaseError` for bad input, :class:`PluginError` when a plugin does not load
+    and :class:`PluginFailed` when one raises while the run is set up.
+    """
+    resolved, pl, src = load_case(case, overrides, plugins, entry_points)
+    return Simulation(resolved, pl, src)
+
+
+def make_output_dir(sim: Simulation, overwrite: bool = False) -> None:
+    """Claim the output folder for a new run (see :mod:`sphframe.rundir`): a folder holding
+    another run is refused unless ``overwrite``; a bad ``output.dir`` is a CaseError."""
+    rundir.claim(sim.out_dir, sim.source, overwrite, sim.case["case"]["name"])
+
+
+def resume_simulation(run_dir, plugins=(), entry_points: bool = True,
+                      threads: int | None = None) -> tuple[Simulation, tuple]:
+    """The :class:`Simulation` of a stopped run, and the checkpoint ``(arrays, meta)`` to
+    pass to :meth:`Simulation.run` as ``resume``. The run is set up again from its
+    ``case.toml`` with the thread count it ran with (or ``threads``), which keeps a resumed
+    run bit for bit the run it continues. Raises :class:`CaseError` if ``run_dir`` is no run
+    folder, has no usable checkpoint or has completed."""
+    folder = Path(run_dir)
+    src = str(folder)
+    if not rundir.is_run(folder):
+        raise CaseError(src, None, "is not a folder written by `sphframe run` (it has no "
+                                   f"{rundir.MARKER} file): nothing to resume")
+    summary = folder / "summary.json"
+    if summary.is_file():
+        try:
+            done = json.loads(summary.read_text())
+        except (OSError, ValueError):
+            done = {}
+        if done.get("status") == "completed":
+            raise CaseError(src, None, f"the run completed at t = {done.get('t_end_s')} s: "
+                                       "nothing to resume")
+    found = checkpoint.listing(folder)
+    if not found:
+        raise CaseError(src, None, f"has no checkpoint in {checkpoint.FOLDER}/ to resume from "
+                                   "(set [checkpoint] interval_s or wall_interval_s)")
+    problems = []
+    for path in reversed(found):      # the newest readable one
+        try:
+            arrays, meta = checkpoint.read(path)
+            break
+        except checkpoint.CheckpointError as e:
+            problems.append(str(e))
+    else:
+        raise CaseError(src, None, "no readable checkpoint: " + "; ".join(problems))
+    import numba
+    saved_threads = meta["recorder"].get("threads", 0)
+    if threads is None and saved_threads and saved_threads <= numba.config.NUMBA_NUM_THREADS:
+        threads = saved_threads
+    overrides = {"output.dir": str(folder)}
+    if threads is not None:
+        overrides["run.threads"] = threads
+    resolved, pl, _ = load_case(folder / "case.toml", overrides, plugins, entry_points)
+    sim = Simulation(resolved, pl, str(folder / "case.toml"))
+    return sim, (arrays, meta)
 
 
 def run(case: str | Path | Mapping, plugins=(), entry_points: bool = True,
-        **overrides) -> RunResult:
+        overwrite: bool = False, **overrides) -> RunResult:
     """Run a case (a TOML path, a bundled case name or a dict) and return a :class:`RunResult`.
 
     ``overrides`` are dotted case keys given with ``__`` for ``.`` (``output__interval_s=0.02``)
     or the shortcuts ``tf``, ``dx``, ``dt``, ``out``, ``threads``. ``plugins`` are extra plugin
-    objects (modules or instances with ``@sphframe.hookimpl`` functions).
-    Raises :class:`CaseError` for bad input, :class:`PluginError` when a plugin does not load
-    and :class:`RunAborted` if the run blows up.
+    objects (modules or instances with ``@sphframe.hookimpl`` functions). ``overwrite``
+    replaces an earlier run in the output folder (which is otherwise refused).
+    Raises :class:`CaseError` for bad input, :class:`PluginError` when a plugin does not load,
+    :class:`RunAborted` if the run blows up, :class:`PluginFailed` if a plugin raises and
+    :class:`RunInterrupted` after SIGINT/SIGTERM.
     """
     dotted = {k.replace("__", "."): v for k, v in overrides.items()}
     sim = prepare(case, dotted, plugins=plugins, entry_points=entry_points)
-    make_output_dir(sim)
+    make_output_dir(sim, overwrite)
     summary = sim.run()
     return RunResult(sim.particles, summary, sim.case, sim.out_dir)
 
 
-__all__ = ["run", "prepare", "RunResult", "CaseError", "PluginError"]
+def resume(run_dir, plugins=(), entry_points: bool = True,
+           threads: int | None = None) -> RunResult:
+    """Continue a stopped run in ``run_dir`` from its newest checkpoint to its end time."""
+    sim, ckpt = resume_simulation(run_dir, plugins, entry_points, threads)
+    summary = sim.run(resume=ckpt)
+    return RunResult(sim.particles, summary, sim.case, sim.out_dir)
+
+
+__all__ = ["run", "resume", "prepare", "load_case", "RunResult", "CaseError", "PluginError"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import re
 import tomllib
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any, Mapping
 from .errors import CaseError
 from .kernels import KERNEL_NAMES
 from .params import Param, suggest, validate
+from .sizing import BYTES_PER_PARTICLE, memory_limit_bytes
 
 REQUIRED = object()
 
@@ -83,6 +83,13 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "writers": Param([], "output writers (see `sphframe plugins`)", list, item=str),
         "log_every": Param(100, "write a statistics line to run.log every N steps", int, ge=1),
         "progress": Param(True, "progress bar when the terminal is interactive", bool),
+    },
+    "checkpoint": {
+        "interval_s": Param(0.0, "simulated time between checkpoints (0: none by simulated "
+                                 "time)", ge=0.0),
+        "wall_interval_s": Param(600.0, "wall-clock time between checkpoints (0: none by wall "
+                                        "time); a run also writes one when it ends", ge=0.0),
+        "keep": Param(2, "how many of the newest checkpoints are kept", int, ge=1),
     },
     "run": {
         "threads": Param(0, "numba threads (0 = the cores idle when the run starts)", int,
@@ -220,9 +227,12 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     case: dict[str, Any] = {}
     case["particles"] = _validate_section(raw, "particles", CORE_SCHEMA["particles"], src, None)
     dim = case["particles"]["dim"]
-    for name in ("case", "time", "physics", "fluid", "output", "run"):
+    for name in ("case", "time", "physics", "fluid", "output", "checkpoint", "run"):
         case[name] = _validate_section(raw, name, CORE_SCHEMA[name], src, dim)
+    _check_name(case["case"]["name"], src)
     case["fluid"]["blocks"] = _validate_blocks(case["fluid"]["blocks"], src, dim)
+    _check_blocks_fit(case, src)
+    _check_support(case, src)
     _check_threads(case, src)
     _check_fluid_count(case, src)
 
@@ -251,18 +261,20 @@ def resolve(raw: dict, plugins, src: str) -> dict:
         case["rheology"] = _validate_section(raw, "rheology", spec, src, dim,
                                              {"law": laws.names()})
     case["boundaries"] = _plugin_tables(raw, "boundaries", plugins.boundaries, src, dim, None,
-                                        plugins, defaults=scheme.boundary_params)
+                                        plugins, defaults=scheme.boundary_params, typed=True)
     writers = plugins.writers
     seen = set()
     for n, w in enumerate(case["output"]["writers"]):
-        if w not in writers:
+        kind = table_type(raw.get("writers"), w)
+        if isinstance(kind, str) and kind not in writers and kind == w:
             raise CaseError(src, f"output.writers[{n}]", f"unknown writer {w!r}"
-                            f"{suggest(w, writers.names())}; {_known(writers, plugins)}")
+                            f"{suggest(w, writers.names())}; {_known(writers, plugins)} (or "
+                            f"give [writers.{w}] a type)")
         if w in seen:
             raise CaseError(src, f"output.writers[{n}]", f"writer {w!r} is listed twice")
         seen.add(w)
     case["writers"] = _plugin_tables(raw, "writers", writers, src, dim,
-                                     case["output"]["writers"], plugins)
+                                     case["output"]["writers"], plugins, typed=True)
     if not case["output"]["dir"]:
         case["output"]["dir"] = str(Path("results") / case["case"]["name"])
     return case
@@ -278,6 +290,17 @@ def _known(registry, plugins) -> str:
     return text
 
 
+_NAME = re.compile(r"\w[\w.-]*")
+
+
+def _check_name(name: str, src: str) -> None:
+    """A case name is one plain path component: it names results/<name>, nothing outside."""
+    if not _NAME.fullmatch(name) or len(name) > 100:
+        raise CaseError(src, "case.name", f"value {name!r} is not allowed: a case name is one "
+                        "plain folder name of at most 100 letters, digits, '_', '-' and '.' "
+                        "(not starting with '.'); to write elsewhere set output.dir or --out")
+
+
 def _check_threads(case, src):
     import numba
     n, most = case["run"]["threads"], numba.config.NUMBA_NUM_THREADS
@@ -286,18 +309,9 @@ def _check_threads(case, src):
                                             f"{most} threads here (0 = all)")
 
 
-def memory_limit_bytes(case) -> float:
-    """The memory a case may use: ``run.memory_limit_gib``, or 80 % of the machine's RAM."""
-    limit = case["run"]["memory_limit_gib"] * 2 ** 30
-    if not limit:
-        limit = 0.8 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    return limit
-
-
 def _check_fluid_count(case, src):
     """Refuse absurdly fine spacings early, in floating point (no integer overflow): the fluid
     blocks alone must fit in memory. The scheduler's check then adds the boundaries."""
-    from .scheduler import BYTES_PER_PARTICLE
     dx = case["particles"]["dx_m"]
     n = 0.0
     for b in case["fluid"]["blocks"]:
@@ -332,9 +346,73 @@ def _validate_blocks(blocks, src, dim):
     return out
 
 
-def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None, defaults=None):
+#: a block fits the spacing when each side holds a whole number of particles to this tolerance
+FIT_TOL = 1e-6
+
+
+def _fits(length: float, dx: float) -> bool:
+    n = length / dx
+    return n >= 1.0 - FIT_TOL and abs(n - round(n)) <= FIT_TOL * max(1.0, n)
+
+
+def _check_blocks_fit(case, src):
+    """Refuse a spacing that does not fill every fluid block with whole particles: a stretched
+    lattice would carry the wrong mass (rho0 dx^dim per particle)."""
+    dx = case["particles"]["dx_m"]
+    sides = [(n, k, b["hi_m"][k] - b["lo_m"][k]) for n, b in enumerate(case["fluid"]["blocks"])
+             for k in range(case["particles"]["dim"])]
+    bad = [(n, k, side) for n, k, side in sides if not _fits(side, dx)]
+    if not bad:
+        return
+    n, k, side = bad[0]
+    first = sides[0][2]
+    fit = []
+    if first / dx < 1e7:
+        m0 = max(1, int(first / dx))
+        for m in range(m0 + 200, max(0, m0 - 200), -1):
+            cand = first / m
+            if all(_fits(s, cand) for _, _, s in sides):
+                fit.append(cand)
+    near = [c for c in fit if c < dx][-2:] + [c for c in fit if c > dx][:2]
+    hint = (f"; spacings near it that fit every block: "
+            f"{', '.join(f'{c:.6g}' for c in near)}" if fit else
+            "; no spacing near it fits every block: make the blocks' sides multiples of one "
+            "spacing")
+    raise CaseError(src, "particles.dx_m",
+                    f"value {dx!r} does not fit fluid.blocks[{n}]: its side {side:g} m along "
+                    f"axis {k} holds {side / dx:.4g} particles, not a whole number{hint}")
+
+
+def _check_support(case, src):
+    """The kernel must reach the nearest lattice neighbours, diagonal ones included: with a
+    smaller h/dx a particle has no neighbours and the run is meaningless."""
+    from .kernels import Kernel
+    pc = case["particles"]
+    kern = Kernel(pc["kernel"], pc["dim"], pc["h_over_dx"])
+    least = math.sqrt(pc["dim"])           # the diagonal neighbour, in units of dx
+    if not kern.support > least:
+        need = least / (kern.support / pc["h_over_dx"])
+        raise CaseError(src, "particles.h_over_dx",
+                        f"value {pc['h_over_dx']!r} is out of range: the {pc['kernel']} kernel "
+                        f"then reaches {kern.support:.3g} dx, not past the diagonal lattice "
+                        f"neighbour at {least:.3g} dx; must be > {need:.3g}")
+
+
+def table_type(tables, name: str) -> str:
+    """The registered type a ``[section.<name>]`` table configures: its ``type`` key, or its
+    name when it has none (``[boundaries.tank]`` is a tank)."""
+    t = tables.get(name) if isinstance(tables, dict) else None
+    return t.get("type", name) if isinstance(t, dict) else name
+
+
+def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None, defaults=None,
+                   typed=False):
     """Validate ``[section.<name>]`` tables against the registered classes' ``params``;
-    ``defaults`` (name -> table, from the scheme) lie between the plugin's and the case's."""
+    ``defaults`` (type -> table, from the scheme) lie between the plugin's and the case's.
+
+    With ``typed`` (boundaries, writers) a table names its registered type with ``type``
+    (default: the table's name), so one case may hold several of one type; the resolved table
+    keeps ``type``."""
     tables = raw.get(section)
     if tables is None:
         tables = {}
@@ -343,9 +421,16 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None
                                       f"tables ([{section}.<name>])")
     names = allowed_names if allowed_names is not None else list(tables)
     for name in tables:
-        if name not in registry:
-            raise CaseError(src, f"{section}.{name}", f"unknown {registry.what} {name!r}"
-                            f"{suggest(name, registry.names())}; {_known(registry, plugins)}")
+        kind = table_type(tables, name) if typed else name
+        key = f"{section}.{name}.type" if kind != name else f"{section}.{name}"
+        if not isinstance(kind, str):
+            raise CaseError(src, key, f"value {kind!r} has the wrong type: expected the name of "
+                                      f"a {registry.what} ({_known(registry, plugins)})")
+        if kind not in registry:
+            hint = (f"; [{section}.<any name>] takes type = \"<{registry.what}>\""
+                    if typed else "")
+            raise CaseError(src, key, f"unknown {registry.what} {kind!r}"
+                            f"{suggest(kind, registry.names())}; {_known(registry, plugins)}{hint}")
         if allowed_names is not None and name not in allowed_names:
             listed = "scheme.steps" if section == "steps" else "output.writers"
             raise CaseError(src, f"{section}.{name}", f"parameters for '{name}', which is not "
@@ -353,13 +438,18 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None
                             f"({', '.join(allowed_names) or 'empty'})")
     out = {}
     for name in names:
-        cls = registry.get(name)
+        kind = table_type(tables, name) if typed else name
+        cls = registry.get(kind)
         table = tables.get(name)
-        layered = (defaults or {}).get(name)
+        layered = (defaults or {}).get(kind)
         if layered and (table is None or isinstance(table, dict)):
             table = {**layered, **(table or {})}
+        spec = cls.params
+        if typed:
+            spec = {"type": Param(kind, f"the {registry.what} this table configures", str),
+                    **cls.params}
         out[name] = _validate_section({f"{section}.{name}": table}, f"{section}.{name}",
-                                      cls.params, src, dim)
+                                      spec, src, dim)
     return out
 
 

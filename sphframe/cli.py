@@ -1,7 +1,13 @@
 """The command line: ``sphframe run | cases | plugins | plot``.
 
-Exit codes: 0 success, 1 the run blew up (the frames so far and a last good frame are kept),
-2 bad input (the message names the file, the key, the value and what is allowed).
+Exit codes (also in docs/user-guide.md):
+
+* 0 the run completed;
+* 1 the run stopped on an error: the physics blew up, a plugin raised, a file could not be
+  written (summary.json gives the cause; the frames so far and a last good frame are kept);
+* 2 bad input (the message names the file, the key, the value and what is allowed);
+* 130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM after a frame, a checkpoint and
+  summary.json were written: ``sphframe run --resume RUN_DIR`` continues it.
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ import argparse
 import sys
 
 from .case import parse_value
-from .errors import CaseError, PluginError, RunAborted
+from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted
 
 
 def _overrides(args) -> dict:
@@ -31,26 +37,82 @@ def _overrides(args) -> dict:
     return out
 
 
-def cmd_run(args) -> int:
-    from .api import make_output_dir, prepare
-    sim = prepare(args.case, _overrides(args))
-    make_output_dir(sim)
+def _start_message(sim, t_s: float) -> None:
     print(f"sphframe: {sim.source}: {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
-          f"{sim.step_text()}, to t = {sim.case['time']['end_s']:g} s -> {sim.out_dir}",
-          file=sys.stderr)
+          f"{sim.step_text()}, from t = {t_s:g} to {sim.case['time']['end_s']:g} s -> "
+          f"{sim.out_dir}", file=sys.stderr)
+
+
+def _failed_at_setup(case, source, out_dir, error) -> None:
+    """summary.json for a run whose set-up failed in a plugin."""
+    from .fileio import write_json
+    write_json(out_dir / "summary.json", {"case": case["case"]["name"], "source": source,
+                                          "status": "failed", "cause": str(error),
+                                          "steps": 0})
+
+
+def _writes_vtu(case) -> bool:
+    return any(w["type"] == "vtu" for w in case["writers"].values())
+
+
+def cmd_run(args) -> int:
+    from pathlib import Path
+
+    from . import rundir
+    from .api import load_case, resume_simulation
+    from .scheduler import Simulation
+    if args.resume:
+        given = [f"--{k}" for k in ("tf", "dx", "dt", "out", "set", "overwrite")
+                 if getattr(args, k)] + (["a case"] if args.case else [])
+        if given:
+            raise CaseError("--resume", None, f"continues the run as it was set up; it takes no "
+                                              f"{', '.join(given)} (only --threads)")
+        sim, ckpt = resume_simulation(args.resume, threads=args.threads)
+    else:
+        if not args.case:
+            raise CaseError("sphframe run", None, "give a case file or bundled case name, or "
+                                                  "--resume RUN_DIR")
+        case, plugins, source = load_case(args.case, _overrides(args))
+        out_dir = Path(case["output"]["dir"])
+        rundir.claim(out_dir, source, args.overwrite, case["case"]["name"])
+        try:
+            sim = Simulation(case, plugins, source)
+        except PluginFailed as e:
+            _failed_at_setup(case, source, out_dir, e)
+            raise
+        ckpt = None
+    _start_message(sim, ckpt[1]["state"]["t_s"] if ckpt else 0.0)
     try:
-        s = sim.run()
+        s = sim.run(resume=ckpt)
     except RunAborted as e:
         kept = ("frames written so far are kept, the last good state is "
                 f"{sim.out_dir / 'frames' / 'particles_last_good.vtu'}"
-                if "vtu" in sim.case["output"]["writers"] else
+                if _writes_vtu(sim.case) else
                 f"summary.json and run.log are in {sim.out_dir}")
         print(f"sphframe: {e}; {kept}", file=sys.stderr)
         return 1
+    except PluginFailed as e:
+        print(f"sphframe: error: {e}; frames written so far are kept; summary.json and "
+              f"run.log are in {sim.out_dir}", file=sys.stderr)
+        return 1
+    except RunInterrupted as e:
+        print(f"sphframe: {e}", file=sys.stderr)
+        return 128 + e.signal_number
     where = (f"; open {sim.out_dir / 'particles.pvd'} in ParaView"
-             if "vtu" in sim.case["output"]["writers"] else f"; results in {sim.out_dir}")
+             if _writes_vtu(sim.case) else f"; results in {sim.out_dir}")
     print(f"sphframe: done: {s['steps']} steps in {s['wall_s']:.1f} s "
           f"({s['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s){where}", file=sys.stderr)
+    return 0
+
+
+def cmd_check(args) -> int:
+    from .api import load_case
+    from .scheduler import Simulation
+    case, plugins, source = load_case(args.case, _overrides(args))
+    sim = Simulation(case, plugins, source)
+    print(f"sphframe: {source}: valid: {sim.particles.n} particles ({sim.particles.n_fluid} "
+          f"fluid), {sim.step_text()}, to t = {case['time']['end_s']:g} s -> {sim.out_dir}",
+          file=sys.stderr)
     return 0
 
 
@@ -66,6 +128,8 @@ def cmd_cases(args) -> int:
 def cmd_plugins(args) -> int:
     from .plugins import Plugins
     pl = Plugins()
+    if args.name:
+        return _plugin_detail(pl, args.name)
     rows = pl.describe()
     if not rows:
         print("no plugins loaded", file=sys.stderr)
@@ -77,6 +141,49 @@ def cmd_plugins(args) -> int:
         print(f"{plugin:<{w0}}  {kind:<{w1}}  {name:<{w2}}  {doc}".rstrip())
     if pl.disabled:
         print(f"(disabled by $SPHFRAME_DISABLE_PLUGINS: {', '.join(pl.disabled)})")
+    print("(`sphframe plugins NAME` shows one item's parameters)")
+    return 0
+
+
+def _plugin_detail(pl, name: str) -> int:
+    """Everything registered under ``name``: its description and declared parameters (the
+    declarations that validate the case file)."""
+    import inspect
+
+    from .params import suggest
+    found = [(kind, reg, e) for kind, reg in pl.registries.items() for e in reg.entries()
+             if e.name == name]
+    if not found:
+        every = sorted({e.name for reg in pl.registries.values() for e in reg.entries()})
+        raise CaseError("sphframe plugins", None, f"nothing is registered as {name!r}"
+                                                  f"{suggest(name, every)}; see `sphframe plugins`")
+    tables = {"operators": f"[steps.{name}]", "boundaries": f"[boundaries.{name}]",
+              "writers": f"[writers.{name}]", "rheology": "[rheology]"}
+    for kind, reg, e in found:
+        print(f"{name}: {reg.what} ({kind}), from plugin '{e.plugin}'")
+        doc = inspect.getdoc(e.obj) if not isinstance(e.obj, (str, bytes)) else ""
+        if kind == "cases":
+            print(f"  {e.doc}\n  file: {e.obj}")
+            continue
+        if kind == "schemes":
+            print(f"  {e.doc}\n  steps: {', '.join(e.obj.steps)}")
+            for step, table in e.obj.step_params.items():
+                print(f"  [steps.{step}] defaults: "
+                      + ", ".join(f"{k} = {v!r}" for k, v in table.items()))
+            continue
+        for line in (doc or e.doc).splitlines():
+            print(f"  {line}".rstrip())
+        params = getattr(e.obj, "params", {}) or {}
+        if not params:
+            print("  parameters: none")
+            continue
+        print(f"  parameters ({tables.get(kind, kind)}):")
+        width = max(len(k) for k in params)
+        for key, p in params.items():
+            default = "(required)" if p.default is not None and repr(p.default).startswith(
+                "<object") else repr(p.default)
+            print(f"    {key:<{width}}  default {default}; {p.describe()}")
+            print(f"    {'':<{width}}  {p.doc}")
     return 0
 
 
@@ -88,9 +195,12 @@ def cmd_plot(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sphframe", description="Incompressible SPH for "
                                  "free-surface flows (three-step ISPH).")
+    from . import __version__
+    ap.add_argument("--version", action="version", version=f"sphframe {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a case file (or a bundled case by name)")
-    r.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")
+    r.add_argument("case", nargs="?",
+                   help="path to a TOML case file, or a name from `sphframe cases`")
     r.add_argument("--tf", type=float, help="end time [s] (time.end_s)")
     r.add_argument("--dx", type=float, help="particle spacing [m] (particles.dx_m)")
     r.add_argument("--dt", type=float, help="fixed time step [s] (time.dt_s, time.step = "
@@ -99,9 +209,27 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, help="numba threads (run.threads)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="set any case key, e.g. --set output.interval_s=0.02 (repeatable)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in the output folder (cleared first)")
+    r.add_argument("--resume", metavar="RUN_DIR",
+                   help="continue a stopped run from its newest checkpoint")
     r.set_defaults(func=cmd_run)
+    c = sub.add_parser("check", help="validate a case and build its particles without "
+                       "running it or writing anything (exit 0 valid, 2 not)")
+    c.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")
+    for flag, kind, text in (("--tf", float, "end time [s]"), ("--dx", float, "spacing [m]"),
+                             ("--dt", float, "fixed time step [s]"),
+                             ("--threads", int, "numba threads")):
+        c.add_argument(flag, type=kind, help=text)
+    c.add_argument("--out", help="output folder (output.dir)")
+    c.add_argument("--set", action="append", metavar="KEY=VALUE", help="set any case key")
+    c.set_defaults(func=cmd_check)
     sub.add_parser("cases", help="list the bundled cases").set_defaults(func=cmd_cases)
-    sub.add_parser("plugins", help="list what each plugin registers").set_defaults(func=cmd_plugins)
+    pp = sub.add_parser("plugins", help="list what each plugin registers; with NAME, one "
+                        "item's description and parameters")
+    pp.add_argument("name", nargs="?", help="a registered name (a step, law, boundary, writer, "
+                                            "scheme or case)")
+    pp.set_defaults(func=cmd_plugins)
     p = sub.add_parser("plot", help="render results to PNG (snapshots, validation plots)")
     p.add_argument("what", choices=("snapshots", "front", "hydrostatic", "energy", "vmax"),
                    help="snapshots: particles at given times; front: surge front vs "
@@ -131,9 +259,15 @@ def main(argv=None) -> int:
     except PluginError as e:
         print(f"sphframe: plugin error: {e}", file=sys.stderr)
         return 2
+    except PluginFailed as e:
+        print(f"sphframe: error: {e}", file=sys.stderr)
+        return 1
     except RunAborted as e:
         print(f"sphframe: {e}; frames written so far are kept, the last good state is "
               f"frames/particles_last_good.vtu", file=sys.stderr)
+        return 1
+    except OSError as e:
+        print(f"sphframe: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("sphframe: interrupted", file=sys.stderr)

@@ -3,6 +3,14 @@
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """``text`` with every non-printable character (newlines, controls, direction marks)
+    written as an escape, so that a message is one readable line whatever a file held."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)
+
+
 class CaseError(Exception):
     """A case file (or an override) is wrong; the CLI prints it and exits with 2.
 
@@ -14,7 +22,7 @@ class CaseError(Exception):
         self.key = key
         where = f"{source}: " if source else ""
         what = f"key '{key}': " if key else ""
-        super().__init__(f"{where}{what}{message}")
+        super().__init__(one_line(f"{where}{what}{message}"))
 
 
 class RunAborted(Exception):
@@ -42,3 +50,30 @@ class StepFailed(Exception):
 
 class PluginError(Exception):
     """A plugin registered something inconsistent (duplicate name, bad declaration)."""
+
+
+class PluginFailed(Exception):
+    """A plugin raised an unexpected exception, at load or during the run; exit code 1.
+
+    ``where`` names the plugin and the hook or step (``step 'viscosity'``); ``cause`` is the
+    exception's type and message. During a run, summary.json and the last good frame are
+    written first.
+    """
+
+    def __init__(self, where: str, cause: str, time_s: float | None = None,
+                 step: int | None = None):
+        self.where, self.cause, self.time_s, self.step = where, cause, time_s, step
+        when = f" at t = {time_s:.6g} s (step {step})" if time_s is not None else ""
+        super().__init__(f"{where} failed{when}: {cause}")
+
+
+class RunInterrupted(Exception):
+    """The run was stopped by SIGINT or SIGTERM after completing a step; a frame, a checkpoint
+    and summary.json (status ``interrupted``) were written. ``signal_number`` gives the exit
+    code 128 + signal (130 for SIGINT, 143 for SIGTERM)."""
+
+    def __init__(self, signal_number: int, time_s: float, step: int, out_dir):
+        self.signal_number, self.time_s, self.step, self.out_dir = (signal_number, time_s,
+                                                                    step, out_dir)
+        super().__init__(f"interrupted at t = {time_s:.6g} s (step {step}); continue it with "
+                         f"`sphframe run --resume {out_dir}`")

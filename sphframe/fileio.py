@@ -1,4 +1,8 @@
-"""Atomic file writing: write to a temporary name in the same folder, then rename."""
+"""Atomic file writing: write to a temporary name in the same folder, then rename.
+
+The file gets the mode an ordinary ``open()`` would give it (0666 less the umask), not the
+owner-only mode of a temporary file, so colleagues can read shared results.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,11 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+#: the mode of every file sphframe writes
+FILE_MODE = 0o666 & ~_UMASK
 
 
 @contextmanager
@@ -19,10 +28,13 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename in (tmp, str(tmp)):
+            e.filename = str(path)   # the file the user knows, not the temporary one
         raise
 
 

@@ -50,9 +50,9 @@ class Scheme:
     file: plugin default <- scheme <- case file <- command line).
 
     ``steps`` are step-operator names; ``step_params`` maps a step name to its
-    ``[steps.<name>]`` defaults; ``boundary_params`` maps a boundary table name
-    (``[boundaries.<name>]``) to defaults for it, for schemes that need a particular boundary
-    condition (e.g. a pressure map).
+    ``[steps.<name>]`` defaults; ``boundary_params`` maps a boundary type (the ``type`` of a
+    ``[boundaries.<name>]`` table) to defaults for every table of that type, for schemes that
+    need a particular boundary condition (e.g. a pressure map).
     """
 
     steps: tuple
@@ -114,6 +114,17 @@ class Operator:
     def report(self) -> tuple:
         """The numbers named by ``report_keys`` for the last call (e.g. iterations)."""
         return ()
+
+    def state_dict(self) -> dict:
+        """What this plugin carries from one step to the next, for checkpoints: a dict of
+        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
+        checkpoint is written, between two steps. The default is ``{}``: state kept in
+        particle fields is saved with the particles and needs nothing here."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
+        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
 
 
 class RheologyLaw:
@@ -226,6 +237,17 @@ class Boundary:
         """Numbers for ``summary.json`` under ``boundaries.<name>`` (e.g. leak counters)."""
         return {}
 
+    def state_dict(self) -> dict:
+        """What this plugin carries from one step to the next, for checkpoints: a dict of
+        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
+        checkpoint is written, between two steps. The default is ``{}``: state kept in
+        particle fields is saved with the particles and needs nothing here."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
+        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
+
 
 class BoundarySet:
     """All boundaries of a case, called in case-file order."""
@@ -279,9 +301,25 @@ class Writer:
         self.ctx = ctx
         self.out_dir = Path(out_dir)
 
+    def setup(self, particles) -> None:
+        """Called once at set-up, when every field is declared: check the parameters that
+        name fields (raise :class:`sphframe.CaseError`), allocate what the writer needs."""
+
     def write(self, particles, t: float, step: int, label: str | None = None) -> None:
-        """Write one frame at time ``t`` [s]; ``label`` names special frames (``"last_good"``)."""
+        """Write one frame at time ``t`` [s]; ``label`` names special frames (``"last_good"``,
+        the state before a step that failed)."""
         raise NotImplementedError
+
+    def state_dict(self) -> dict:
+        """What this plugin carries from one step to the next, for checkpoints: a dict of
+        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
+        checkpoint is written, between two steps. The default is ``{}``: state kept in
+        particle fields is saved with the particles and needs nothing here."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
+        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
 
     def close(self) -> None:
         """Finish (e.g. the time-series index). Called once, also after an aborted run."""

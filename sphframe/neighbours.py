@@ -10,12 +10,32 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_fw
 from .operators import FASTMATH
+
+
+class Pairs(NamedTuple):
+    """The pair table at one set of positions (:meth:`NeighbourList.pairs`), by name: read its
+    fields by name (``pairs.rij``), in Python and in compiled code alike, so that a field
+    added later breaks no plugin.
+
+    ``count`` (n,) int32 and ``index`` (n, width) int32: ``index[i, :count[i]]`` are the
+    neighbours ``j != i`` strictly inside the kernel support; ``rij`` (n, width, dim) = r_i - r_j
+    [m] of each; ``f`` (n, width) = F(r_ij) = (dW/dr)/r [1/m^(dim+2)], so that
+    grad_i W_ij = f rij; ``w`` (n, width) = W(r_ij) [1/m^dim]; ``w0`` = W(0) [1/m^dim].
+    """
+
+    count: np.ndarray
+    index: np.ndarray
+    rij: np.ndarray
+    f: np.ndarray
+    w: np.ndarray
+    w0: float
 
 
 @njit(cache=True, inline="always")
@@ -252,29 +272,29 @@ class NeighbourList:
             entry[1] = self._epoch
         return entry[0]
 
-    def pairs(self, pos: np.ndarray):
-        """The pair table at positions ``pos`` (n, dim) [m]: a tuple
-        ``(count, index, rij, f, w, w0)`` for the compiled operators of :mod:`sphframe.operators`.
+    def pairs(self, pos: np.ndarray) -> Pairs:
+        """The pair table at positions ``pos`` (n, dim) [m], a :class:`Pairs` for the compiled
+        operators of :mod:`sphframe.operators`.
 
-        ``index[i, :count[i]]`` (int32) are the neighbours ``j != i`` strictly inside the kernel
-        support 2h, ``rij[i, k]`` = r_i - r_j [m] of the k-th of them, ``f[i, k]`` = F(r_ij) =
-        (dW/dr)/r [1/m^(dim+2)], so that grad_i W_ij = f * rij, ``w[i, k]`` = W(r_ij)
-        [1/m^dim], and ``w0`` = W(0). Computed on the first call after :meth:`build` or
+        ``pairs.index[i, :pairs.count[i]]`` (int32) are the neighbours ``j != i`` strictly
+        inside the kernel support 2h, ``pairs.rij[i, k]`` = r_i - r_j [m] of the k-th of them,
+        ``pairs.f[i, k]`` = F(r_ij) = (dW/dr)/r [1/m^(dim+2)], so that grad_i W_ij = f * rij,
+        ``pairs.w[i, k]`` = W(r_ij) [1/m^dim], and ``pairs.w0`` = W(0). Computed on the first call after :meth:`build` or
         :meth:`moved`, then reused: within one step all operators at the same positions share it.
         """
         if self.kernel is None:
             raise ValueError("this NeighbourList was made without a kernel: pass kernel=")
         width = self.index.shape[1]
-        if self._pairs is None or self._pairs[1].shape[1] != width:
+        if self._pairs is None or self._pairs.index.shape[1] != width:
             n, dim = self.n, self.dim
-            self._pairs = (np.zeros(n, dtype=np.int32), np.zeros((n, width), dtype=np.int32),
-                           np.zeros((n, width, dim)), np.zeros((n, width)), np.zeros((n, width)),
-                           float(self.kernel.w(0.0)))
+            self._pairs = Pairs(np.zeros(n, dtype=np.int32), np.zeros((n, width), dtype=np.int32),
+                                np.zeros((n, width, dim)), np.zeros((n, width)),
+                                np.zeros((n, width)), float(self.kernel.w(0.0)))
             self._fresh = False
         if not self._fresh:
-            c, ix, rij, f, w, _ = self._pairs
+            t = self._pairs
             _pair_geometry(pos, self.count, self.index, self.kernel.tuple,
-                           self.kernel.support ** 2, c, ix, rij, f, w)
+                           self.kernel.support ** 2, t.count, t.index, t.rij, t.f, t.w)
             self._fresh = True
         return self._pairs
 

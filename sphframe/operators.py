@@ -86,7 +86,8 @@ def _store_tensor(out, i, dim, t00, t01, t02, t10, t11, t12, t20, t21, t22):
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def shepard_sum(pairs, mass, rho, i0, i1, out):
     """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     for i in prange(i0, i1):
         s = mass[i] / rho[i] * w0
         for n in range(count[i]):
@@ -99,7 +100,8 @@ def shepard_sum(pairs, mass, rho, i0, i1, out):
 def density_summation(pairs, mass, i0, i1, out):
     """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
     [kg/m^3]; deficient near a free surface, where neighbours are missing."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     for i in prange(i0, i1):
         s = mass[i] * w0
         for n in range(count[i]):
@@ -114,7 +116,8 @@ def gradient_symmetric(pairs, mass, rho, a, i0, i1, out):
     For A = pressure [Pa] the result is an acceleration times -1 [m/s^2]. Pairwise
     antisymmetric, so the total momentum exchanged between particles is zero.
     """
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = out.shape[1]
     for i in prange(i0, i1):
         ai = a[i] / (rho[i] * rho[i])
@@ -131,7 +134,8 @@ def gradient_symmetric(pairs, mass, rho, a, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _velocity_gradient_2d(pairs, mass, rho, v, i0, i1, out):
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     for i in prange(i0, i1):
         u0, u1 = v[i, 0], v[i, 1]
         g00 = g01 = g10 = g11 = 0.0
@@ -149,7 +153,8 @@ def _velocity_gradient_2d(pairs, mass, rho, v, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _velocity_gradient_nd(pairs, mass, rho, v, i0, i1, out):
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)
@@ -187,7 +192,8 @@ def velocity_gradient(pairs, mass, rho, v, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _divergence_symmetric_2d(pairs, mass, rho, tau, i0, i1, out):
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     for i in prange(i0, i1):
         c = 1.0 / (rho[i] * rho[i])
         a00, a01, a10, a11 = tau[i, 0, 0] * c, tau[i, 0, 1] * c, tau[i, 1, 0] * c, tau[i, 1, 1] * c
@@ -204,7 +210,8 @@ def _divergence_symmetric_2d(pairs, mass, rho, tau, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _divergence_symmetric_nd(pairs, mass, rho, tau, i0, i1, out):
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = out.shape[1]
     for i in prange(i0, i1):
         c = 1.0 / (rho[i] * rho[i])
@@ -242,7 +249,8 @@ def divergence_symmetric(pairs, mass, rho, tau, i0, i1, out):
 def continuity_rate(pairs, mass, v, i0, i1, j0, j1, out):
     """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) over neighbours j in
     ``[j0, j1)`` only (all particles: ``0, n``) [kg/m^3/s]."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)
@@ -278,7 +286,8 @@ def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
     writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
     ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
     """
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     for i in prange(i0, i1):
         sd = 0.0
@@ -304,7 +313,8 @@ def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
     cancels (after Schwaiger 2008; Fatehi & Manzari 2011). With a full, symmetric support the
     added term is zero.
     """
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     for i in prange(i0, i1):
         g0, g1, g2 = _vec(grad, i, dim)
@@ -320,7 +330,8 @@ def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     for i in prange(i0, i1):
         s = 0.0
@@ -336,7 +347,8 @@ def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
 def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
     """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
     ``[j0, j1)`` only (normally the fluid) [m/s]."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)
@@ -408,7 +420,8 @@ def kernel_sum_gradient(pairs, mass, rho, i0, i1, out):
     """Gradient of the kernel sum, ``grad C_i = sum_j (m_j/rho_j) grad_i W_ij`` [1/m]: zero in
     a uniform particle arrangement, pointing towards denser regions (used by particle shifting
     and free-surface normals)."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = out.shape[1]
     for i in prange(i0, i1):
         s0 = s1 = s2 = 0.0
@@ -432,7 +445,8 @@ def gradient_correction_matrix(pairs, mass, rho, i0, i1, j0, j1, out):
     the kernel support is truncated (walls, free surface). A particle whose moment is singular
     (fewer than dim + 1 neighbours not on a line/plane) gets the identity.
     """
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = out.shape[1]
     for i in prange(i0, i1):
         # M^T[b, a] = -sum f r_a r_b is symmetric: accumulate its six distinct entries
@@ -521,7 +535,8 @@ def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, j0, j1, out):
     grad_i W_ij`` over neighbours j in ``[j0, j1)`` with ``L = corr`` from
     :func:`gradient_correction_matrix` over the same neighbours; exact for linear A
     [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = out.shape[1]
     for i in prange(i0, i1):
         s0 = s1 = s2 = 0.0
@@ -547,7 +562,8 @@ def gradient_corrected_triplets(pairs, mass, rho, corr, i0, i1, start, rows, col
     ``start`` the cumulative sum of 2 dim count[i] (the neighbour and the self term of each
     pair), so the matrix of a scheme's pressure gradient can be assembled for implicit solvers.
     """
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     for i in prange(i0, i1):
         e = start[i - i0]

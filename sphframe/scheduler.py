@@ -1,38 +1,42 @@
 """The scheduler: builds the step pipeline from a resolved case and runs the time loop.
 
 One time step reads like the paper's algorithm: the case's ``scheme.steps`` operators are applied
-in order, ``particles = op(particles, nbrs, dt)``. The scheduler owns time, the neighbour table,
-output cadence, health checks and the hooks around every step; it knows no physics law.
+in order, ``particles = op(particles, nbrs, dt)``. The scheduler owns the time loop, the neighbour
+table, health checks, roll-back, checkpoints and the hooks around every step; the run's record
+(frames, run.log, summary.json) is the :class:`~sphframe.recorder.Recorder`'s, and everything
+that carries from one step to the next is the :class:`~sphframe.state.RunState`. It knows no
+physics law.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import os
-import sys
+import signal
+import threading
 import time
+import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 import numba
 import numpy as np
 from numba import njit
 
-from . import geometry
+from . import checkpoint, geometry
 from .case import to_toml
-from .errors import CaseError, RunAborted, StepFailed
-from .fileio import write_json, write_text
+from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
+from .fileio import write_text
 from .interfaces import BoundarySet, Context
 from .kernels import Kernel
 from .neighbours import NeighbourList
 from .particles import CORE_FIELDS, concatenate
+from .recorder import Recorder
+from .state import RunState, Snapshot
+from .sizing import BYTES_PER_PARTICLE, memory_limit_bytes
 from .threads import threads_for
 
-log = logging.getLogger("sphframe")
-
-#: Rough memory per particle used to refuse oversize cases: fields and scratch (~0.6 kB), the
-#: Verlet table (48 x 4 B) and the pair table (48 x (4 + 8 dim + 16) B); measured 2.4 kB in 2-D.
-BYTES_PER_PARTICLE = 4000
+__all__ = ["Simulation", "BYTES_PER_PARTICLE"]
 
 
 @njit(cache=True)
@@ -79,12 +83,14 @@ def _mechanical_energy(pos, vel, mass, g, n_fluid):
 
 
 class Simulation:
-    """A prepared run: particles, neighbour table, pipeline, writers (see :meth:`run`)."""
+    """A prepared run: the particles and their :class:`RunState`, the neighbour table, the
+    step pipeline, boundaries and writers. :meth:`run` is the time loop."""
 
     def __init__(self, case: dict, plugins, source: str, out_dir: Path | None = None):
         t0 = time.perf_counter()
         self.case, self.plugins, self.source = case, plugins, source
         self.out_dir = Path(out_dir or case["output"]["dir"])
+        self._where = "set-up"
         pc, fl = case["particles"], case["fluid"]
         dim, dx = pc["dim"], pc["dx_m"]
         if len(case["physics"]["gravity_m_s2"]) != dim:
@@ -95,13 +101,15 @@ class Simulation:
                            gravity_m_s2=np.asarray(case["physics"]["gravity_m_s2"], float),
                            case=case, source=source, plugins=plugins)
         if "rheology" in case:
-            law = plugins.rheology.get(case["rheology"]["law"])
+            law_name = case["rheology"]["law"]
+            law = plugins.rheology.get(law_name)
             params = {k: v for k, v in case["rheology"].items() if k != "law"}
-            self.ctx.rheology = law(params=params)
-        bounds = [plugins.boundaries.get(name)(params=p, ctx=self.ctx, name=name)
+            self.ctx.rheology = self._load(f"rheology law '{law_name}'", law, params=params)
+        bounds = [self._load(f"boundary '{name}'", plugins.boundaries.get(p["type"]),
+                             params=_untyped(p), ctx=self.ctx, name=name)
                   for name, p in case["boundaries"].items()]
         self.ctx.boundaries = self.boundaries = BoundarySet(bounds)
-        plugins.hook.sphframe_configure(case=case)
+        self._hook("sphframe_configure", case=case)
 
         self._check_size(bounds)
         self._check_fluid_inside()
@@ -110,19 +118,18 @@ class Simulation:
                   for b in fl["blocks"]]
         owned = []
         for b in bounds:
-            bb = b.blocks()
+            bb = self._load(f"boundary '{b.name}' (blocks)", b.blocks)
             owned.append(bb)
             blocks.extend(bb)
-        self.particles = p = concatenate(dim, blocks)
+        p = concatenate(dim, blocks)
         for b, bb in zip(bounds, owned):
-            b.setup(p, [blk["_start"] for blk in bb])
+            self._load(f"boundary '{b.name}' (setup)", b.setup, p, [blk["_start"] for blk in bb])
         if fl["initial_pressure"] == "hydrostatic":
             geometry.extend_hydrostatic(p, fl["rho0_kg_m3"], self.ctx.gravity_m_s2)
+        self.state = RunState(particles=p, dt_s=case["time"]["dt_s"],
+                              dt_limit=case["time"]["step"])
 
         self.ops = self._build_pipeline()
-        self.dt = case["time"]["dt_s"]
-        self.t = 0.0
-        self.step = 0
         self.skin = pc["skin_over_dx"] * dx
         lo, hi = self._domain()
         self.domain = (lo, hi)
@@ -133,27 +140,101 @@ class Simulation:
         self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, grid_lo, grid_hi,
                                   kernel=kernel)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
-        self._reordered = -10 ** 9
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
         self._scratch = {}
-        self._backup = {k: p[k].copy() for k in ("position", "velocity", "pressure", "density")}
-        self.writers = [plugins.writers.get(w)(params=case["writers"][w], ctx=self.ctx,
-                                               out_dir=self.out_dir)
-                        for w in case["output"]["writers"]]
-        self.setup_s = time.perf_counter() - t0
-        self.stats = {}
-        self.dt_limit = case["time"]["step"]
+        self.writers = []
+        for w in case["output"]["writers"]:
+            table = case["writers"][w]
+            writer = self._load(f"writer '{w}'", plugins.writers.get(table["type"]),
+                                params=_untyped(table), ctx=self.ctx, out_dir=self.out_dir)
+            writer.name = w
+            self._load(f"writer '{w}' (setup)", writer.setup, p)
+            self.writers.append(writer)
+        self._snapshot = Snapshot(self.state)
         self._land = None
-        self.corrected = 0
+        self.setup_s = time.perf_counter() - t0
+
+    # the state, under the names plugins and scripts have always used
+    particles = property(lambda self: self.state.particles,
+                         doc="The particle set (:class:`sphframe.Particles`).")
+    t = property(lambda self: self.state.t_s, lambda self, v: setattr(self.state, "t_s", v),
+                 doc="Simulated time [s].")
+    step = property(lambda self: self.state.step, lambda self, v: setattr(self.state, "step", v),
+                    doc="Steps completed.")
+    stats = property(lambda self: self.state.stats, doc="Health numbers of the last step.")
+    dt_limit = property(lambda self: self.state.dt_limit, doc="What set the last step.")
+    corrected = property(lambda self: self.state.corrected,
+                         doc="Fluid particles put back by the boundaries so far.")
+
+    @property
+    def dt(self) -> float:
+        """The last step (or the first one to take) [s]."""
+        return self.state.dt_s
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self.state.dt_s = value
+
+    # ------------------------------------------------------------------ plugins
+    def _load(self, where: str, fn, *args, **kwargs):
+        """Call a plugin at set-up; an unexpected exception names it (:class:`PluginFailed`)."""
+        try:
+            return fn(*args, **kwargs)
+        except (CaseError, PluginError, PluginFailed):
+            raise
+        except Exception as e:
+            raise PluginFailed(where, _describe(e)) from e
+
+    def _hook(self, name: str, **kwargs):
+        """Call hook ``name``; an exception names the plugin whose implementation raised it."""
+        try:
+            return getattr(self.plugins.hook, name)(**kwargs)
+        except (CaseError, PluginError, PluginFailed, StepFailed):
+            raise
+        except Exception as e:
+            raise PluginFailed(f"hook {name} of plugin '{self._culprit(name, e)}'",
+                               _describe(e)) from e
+
+    def _culprit(self, hook: str, exc: BaseException) -> str:
+        codes = {impl.function.__code__: impl.plugin_name
+                 for impl in getattr(self.plugins.hook, hook).get_hookimpls()}
+        for frame, _ in traceback.walk_tb(exc.__traceback__):
+            if frame.f_code in codes:
+                return codes[frame.f_code]
+        return "?"
+
+    def _blame(self, exc: BaseException) -> str:
+        """Where an exception in the time loop came from: the step (or boundary, writer)
+        being run, and the innermost plugin object whose method raised it if that is
+        another one (a rheology law called by the viscosity step)."""
+        names = {id(op): f"step '{op.name}'" for op in self.ops}
+        names.update({id(b): f"boundary '{b.name}'" for b in self.boundaries.items})
+        names.update({id(w): f"writer '{w.name}'" for w in self.writers})
+        if self.ctx.rheology is not None:
+            names[id(self.ctx.rheology)] = f"rheology law '{self.case['rheology']['law']}'"
+        inner = None
+        for frame, _ in traceback.walk_tb(exc.__traceback__):
+            me = frame.f_locals.get("self")
+            if me is not None and id(me) in names:
+                inner = names[id(me)]
+        if inner is None or self._where.startswith(inner):
+            return self._where
+        return f"{inner} (in {self._where})"
+
+    def stateful(self) -> dict:
+        """Every plugin whose state a checkpoint saves, by key (``steps.<name>``,
+        ``boundaries.<name>``, ``writers.<name>``)."""
+        out = {f"steps.{op.name}": op for op in self.ops}
+        out.update({f"boundaries.{b.name}": b for b in self.boundaries.items})
+        out.update({f"writers.{w.name}": w for w in self.writers})
+        return out
 
     # ------------------------------------------------------------------ set-up helpers
     def _check_size(self, bounds):
         dx = self.ctx.dx_m
         n = sum(geometry.block_count(b["lo_m"], b["hi_m"], dx) for b in self.case["fluid"]["blocks"])
         n += sum(b.count() for b in bounds)
-        limit = self.case["run"]["memory_limit_gib"] * 2 ** 30
-        if not limit:
-            limit = 0.8 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        limit = memory_limit_bytes(self.case)
         need = n * BYTES_PER_PARTICLE
         if need > limit:
             raise CaseError(self.source, "particles.dx_m",
@@ -204,13 +285,13 @@ class Simulation:
                     raise CaseError(self.source, "scheme.steps",
                                     f"step '{name}' reads field '{f}' before any step writes it{hint}")
             available |= set(cls.writes)
-            op = cls(params=self.case["steps"][name], ctx=self.ctx)
+            op = self._load(f"step '{name}'", cls, params=self.case["steps"][name], ctx=self.ctx)
             op.name = name
             op.moves = "position" in cls.writes  # its pair geometry must then be recomputed
             op.changes_density = "density" in cls.writes  # quantities derived from it too
             ops.append(op)
         for op in ops:
-            op.setup(p)
+            self._load(f"step '{op.name}' (setup)", op.setup, p)
         return ops
 
     # ------------------------------------------------------------------ the time loop
@@ -223,21 +304,22 @@ class Simulation:
     def next_dt(self, t_stop: float) -> float:
         """The step to take now: fixed, or the adaptive limits (``time`` keys), shortened so
         that the step lands on ``t_stop`` (the next frame or the end) without leaving a sliver.
-        Sets ``self.dt_limit`` to the name of the limit that decided."""
-        tc = self.case["time"]
-        left = t_stop - self.t
+        Sets ``state.dt_limit`` to the name of the limit that decided."""
+        tc, st = self.case["time"], self.state
+        left = t_stop - st.t_s
         if tc["step"] == "fixed":
             dt, limit = tc["dt_s"], "fixed"
         else:
             h = self.ctx.h_m
-            vmax = self.stats.get("vmax", 0.0)
-            amax = max(self.stats.get("amax", 0.0), self._g)
+            vmax = st.stats.get("vmax", 0.0)
+            amax = max(st.stats.get("amax", 0.0), self._g)
             limits = [("dt_max", tc["dt_max_s"]),
                       ("cfl", tc["cfl"] * h / vmax if vmax > 0 else math.inf),
                       ("force", tc["force"] * math.sqrt(h / amax) if amax > 0 else math.inf),
-                      ("growth", tc["growth"] * self.dt if self.step else tc["dt_s"])]
+                      ("growth", tc["growth"] * st.dt_s if st.step else tc["dt_s"])]
             for op in self.ops:
-                limits.append((op.name, op.max_dt(self.particles)))
+                self._where = f"step '{op.name}' (max_dt)"
+                limits.append((op.name, op.max_dt(st.particles)))
             limit, dt = min(limits, key=lambda kv: kv[1])
             if not dt >= tc["dt_min_s"]:
                 raise StepFailed(f"the adaptive time step collapsed to {dt:.3e} s, below "
@@ -249,55 +331,57 @@ class Simulation:
             self._land = t_stop  # the step ends exactly on the frame time, not a rounding off
         elif left < 2.0 * dt:   # two even steps rather than a full one and a sliver
             dt, limit = 0.5 * left, "frame"
-        self.dt_limit = limit
+        st.dt_limit = limit
         return dt
 
     def advance(self, dt: float | None = None):
-        """One time step n -> n+1 of ``dt`` [s] (default ``self.dt``): neighbours, then every
+        """One time step n -> n+1 of ``dt`` [s] (default the last step): neighbours, then every
         operator in order, then boundaries."""
+        st = self.state
         if dt is not None:
-            self.dt = dt
-        p, dt = self.particles, self.dt
+            st.dt_s = dt
+        p, dt = st.particles, st.dt_s
         re = self.case["particles"]["reorder_every"]
         # Verlet list: pairs closer than 2h may appear during this step only if two particles
         # close the skin between them; bound each one's travel by what it moved since the
         # build plus twice this step's worth at the fastest speed (plus gravity).
+        self._where = "neighbour search"
         travel = (self.nbrs.max_displacement(p.position)
-                  + 2.0 * (self.stats.get("vmax", 0.0) + self._g * dt) * dt)
+                  + 2.0 * (st.stats.get("vmax", 0.0) + self._g * dt) * dt)
         if 2.0 * travel >= self.skin:
             self.nbrs.build(p.position)
-            if re and self.step - self._reordered >= re:
+            if re and st.step - st.reordered_at >= re:
                 self.nbrs.fluid_order(p.n_fluid, self._perm)
                 p.permute_fluid(self._perm, self._scratch)
                 self.nbrs.build(p.position)
-                self._reordered = self.step
-        # the state to fall back on if this step goes bad (taken after any reordering, so it
-        # matches the particle order the other fields have)
-        for k, arr in self._backup.items():
-            arr[:] = p[k]
+                st.reordered_at = st.step
         p.position_n[:] = p.position
         p.velocity_n[:] = p.velocity
-        self.ctx.t_s = self.t
+        self.ctx.t_s = st.t_s
         self.nbrs.moved()  # the boundaries may have moved particles at the end of the last step
         for op in self.ops:
+            self._where = f"step '{op.name}'"
             p = op(p, self.nbrs, dt)
             if op.moves:
                 self.nbrs.moved()
             elif op.changes_density:
                 self.nbrs.fields_changed()
-        self.boundaries.move(p, self.t, dt)
-        self.corrected += self.boundaries.enforce(p)
-        self.t = self._land if self._land is not None else self.t + dt
+        self._where = "boundaries (move)"
+        self.boundaries.move(p, st.t_s, dt)
+        self._where = "boundaries (enforce)"
+        st.corrected += self.boundaries.enforce(p)
+        st.t_s = self._land if self._land is not None else st.t_s + dt
         self._land = None
-        self.step += 1
+        st.step += 1
 
     def _check(self):
-        p = self.particles
+        st = self.state
+        p = st.particles
         bad, outside, vmax, rmin, rmax, amax = _health(
             p.position, p.velocity, p.velocity_n, p.density, p.n_fluid, self.domain[0],
-            self.domain[1], self.dt)
-        self.stats = {"vmax": vmax, "rho_min": rmin, "rho_max": rmax,
-                      "amax": amax if self.step else 0.0}
+            self.domain[1], st.dt_s)
+        st.stats = {"vmax": vmax, "rho_min": rmin, "rho_max": rmax,
+                    "amax": amax if st.step else 0.0}
         if bad:
             return f"{bad} fluid particles have NaN velocity or density"
         if outside:
@@ -311,141 +395,169 @@ class Simulation:
         return float(_mechanical_energy(p.position, p.velocity, p.mass, self.ctx.gravity_m_s2,
                                         p.n_fluid))
 
-    def run(self):
-        """Run to ``time.end_s``; return the summary dict (also written to summary.json)."""
-        case, p = self.case, self.particles
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, path: Path, recorder: Recorder) -> int:
+        """Write the whole state to ``path`` (see :mod:`sphframe.checkpoint`); return bytes."""
+        from . import __version__
+        states = {}
+        for key, obj in self.stateful().items():
+            self._where = f"{key.replace('.', ' ', 1)} (state_dict)"
+            states[key] = obj.state_dict()
+        self._where = "checkpoint"
+        return checkpoint.write(path, self.state, self.nbrs, states, recorder.state_dict(),
+                                __version__)
+
+    def restore(self, arrays: dict, meta: dict) -> None:
+        """Load a checkpoint's state (from :func:`sphframe.checkpoint.read`) into this run."""
+        p = self.particles
+        for k, arr in p.fields.items():
+            saved = arrays.get(f"particles/{k}")
+            if saved is None or saved.shape != arr.shape:
+                raise checkpoint.CheckpointError(
+                    f"the checkpoint does not match this case: field {k!r} is "
+                    f"{'missing' if saved is None else f'of shape {saved.shape}'}, the run has "
+                    f"{arr.shape}")
+            arr[...] = saved
+        self.state.set_scalars(meta["state"])
+        width = meta["neighbours"]["width"]
+        if width != self.nbrs.index.shape[1]:
+            self.nbrs.index = np.zeros((p.n, width), dtype=np.int32)
+        self.nbrs.build(np.ascontiguousarray(arrays["neighbours/at_build"]))
+        self.nbrs.builds = meta["neighbours"]["builds"]
+        for key, obj in self.stateful().items():
+            obj.load_state_dict(checkpoint.plugin_state(arrays, meta, key))
+
+    # ------------------------------------------------------------------ the run
+    def run(self, resume: tuple | None = None):
+        """Run to ``time.end_s``; return the summary dict (also written to summary.json).
+
+        ``resume`` is a checkpoint ``(arrays, meta)`` to continue from. Raises
+        :class:`RunAborted` if the physics blows up, :class:`PluginFailed` if a plugin raises or
+        a file cannot be written, :class:`RunInterrupted` after SIGINT/SIGTERM; in every case
+        summary.json is written first, and a last good frame where the state went bad.
+        """
+        case, st = self.case, self.state
         numba.set_num_threads(threads_for(case["run"]["threads"]))
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        write_text(self.out_dir / "case.toml", to_toml(case))
-        reports = [(op, f"{op.name}.{k}") for op in self.ops for k in op.report_keys]
-        report_names = [name for _, name in reports]
-        logf = open(self.out_dir / "run.log", "w")
-        step_text = self.step_text()
-        logf.write(f"# sphframe run of {self.source}: {p.n} particles ({p.n_fluid} fluid), "
-                   f"{step_text}, dx = {self.ctx.dx_m:g} m, h = {self.ctx.h_m:g} m\n"
-                   "# step t_s dt_s dt_limit vmax_m_s rho_min/rho0 rho_max/rho0 cfl "
-                   "corrected_total" + "".join(f" {n}" for n in report_names) + "\n")
-        t_end, interval = case["time"]["end_s"], case["output"]["interval_s"]
-        max_steps = case["run"]["max_steps"]
-        self.plugins.hook.sphframe_run_start(sim=self)
-        self._check()
-        for w in self.writers:
-            w.write(p, self.t, self.step)
-        e0 = self.energy()
-        energy_t, energy_e = [0.0], [1.0]
-        frame_no = 1
-        next_out = min(interval, t_end)
-        frames = 1
-        bar = None
-        if case["output"]["progress"] and sys.stderr.isatty():
-            from tqdm import tqdm
-            bar = tqdm(total=t_end, unit="s", desc=case["case"]["name"], leave=False,
-                       bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]")
-        status, cause, first_step_s, failed_at = "completed", None, 0.0, None
-        rho0 = self.ctx.rho0_kg_m3
-        sums = np.zeros(len(reports))
-        peaks = np.zeros(len(reports))
-        dts = [math.inf, 0.0]
-        eps = 1e-9 * interval
-        t_loop = time.perf_counter()
-        try:
-            while self.t < t_end - eps and not (max_steps and self.step >= max_steps):
-                ts = time.perf_counter()
-                t_prev, step_prev = self.t, self.step
-                try:
-                    dt = self.next_dt(min(next_out, t_end))
-                    self.advance(dt)
-                    problem = self._check()
-                except StepFailed as e:
-                    problem = e.cause
-                    self.t, self.step = t_prev, step_prev + 1
-                if self.step == 1:
-                    first_step_s = time.perf_counter() - ts
-                if problem:
-                    status, cause, failed_at = "aborted", problem, self.t
-                    for k, arr in self._backup.items():
-                        p[k][:] = arr
-                    self.t = t_prev  # back to the last good state, which is written below
-                    for w in self.writers:
-                        w.write(p, self.t, self.step - 1, label="last_good")
-                    break
-                dts[0], dts[1] = min(dts[0], self.dt), max(dts[1], self.dt)
-                values = [v for op in self.ops for v in op.report()]
-                for k, v in enumerate(values):
-                    sums[k] += v
-                    peaks[k] = max(peaks[k], v)
-                self.plugins.hook.sphframe_step_end(sim=self)
-                at_frame = self.t >= next_out - eps
-                last = self.t >= t_end - eps or (max_steps and self.step >= max_steps)
-                if self.step % case["output"]["log_every"] == 0 or last:
-                    s = self.stats
-                    logf.write(f"{self.step} {self.t:.6f} {self.dt:.3e} {self.dt_limit} "
-                               f"{s['vmax']:.4e} {s['rho_min'] / rho0:.5f} "
-                               f"{s['rho_max'] / rho0:.5f} "
-                               f"{s['vmax'] * self.dt / self.ctx.h_m:.3f} {self.corrected}"
-                               + "".join(f" {v:.4g}" for v in values) + "\n")
-                    logf.flush()
-                if at_frame or last:
-                    for w in self.writers:
-                        w.write(p, self.t, self.step)
-                    frames += 1
-                    energy_t.append(self.t)
-                    energy_e.append(self.energy() / e0 if e0 else 0.0)
-                    while next_out <= self.t + eps and next_out < t_end:
-                        frame_no += 1
-                        next_out = min(frame_no * interval, t_end)
-                if bar is not None:
-                    bar.update(self.dt)
-        finally:
-            if bar is not None:
-                bar.close()
-            loop_s = time.perf_counter() - t_loop
-            for w in self.writers:
-                w.close()
-        steady_s = max(loop_s - first_step_s, 1e-12)
-        steady_steps = max(self.step - 1, 0)
-        n_ok = max(self.step - (1 if status == "aborted" else 0), 1)
-        summary = {
-            "case": case["case"]["name"],
-            "source": self.source,
-            "status": status,
-            "cause": cause,
-            "failed_at_s": failed_at,
-            "particles": int(p.n),
-            "fluid_particles": int(p.n_fluid),
-            "dim": p.dim,
-            "dx_m": self.ctx.dx_m,
-            "time_step": case["time"]["step"],
-            "dt_s": self.dt,
-            "dt_min_s": dts[0] if self.step else None,
-            "dt_max_s": dts[1] if self.step else None,
-            "steps": int(self.step),
-            "t_end_s": float(self.t),
-            "frames": frames,
-            "setup_s": self.setup_s,
-            "first_step_s": first_step_s,
-            "wall_s": self.setup_s + loop_s,
-            "stepping_s": loop_s,
-            "particle_steps_per_s": p.n * steady_steps / steady_s if steady_steps else 0.0,
-            "threads": numba.get_num_threads(),
-            "neighbour_builds": self.nbrs.builds,
-            "fluid_outside_walls": int(self.boundaries.outside(p)),
-            "wall_corrections": int(self.corrected),
-            "boundaries": self.boundaries.diagnostics(),
-            "vmax_m_s": float(self.stats.get("vmax", 0.0)),
-            "fluid_mass": float(p.mass[: p.n_fluid].sum()),
-            "solver": {name: {"mean": float(sums[k] / n_ok), "max": float(peaks[k])}
-                       for k, name in enumerate(report_names)},
-            "energy": {"what": "fluid kinetic + potential energy over its initial value, "
-                               "at every frame (potential from the origin)",
-                       "E0_J": e0, "t_s": energy_t, "E_over_E0": energy_e,
-                       "max_E_over_E0": max(energy_e)},
-        }
-        self.plugins.hook.sphframe_run_end(sim=self, summary=summary)
-        write_json(self.out_dir / "summary.json", summary)
-        logf.write(f"# {status}{': ' + cause if cause else ''}\n")
-        logf.close()
-        self.summary = summary
+        if resume is None:
+            write_text(self.out_dir / "case.toml", to_toml(case))
+        else:
+            self.restore(*resume)
+        rec = Recorder(self, resume=None if resume is None else resume[1]["recorder"])
+        schedule = checkpoint.Schedule(case["checkpoint"], self.out_dir, st.t_s)
+        status, cause, failed_at, error, extra = "completed", None, None, None, {}
+        with _stop_signals() as stop:
+            try:
+                self._hook("sphframe_run_start", sim=self)
+                if resume is None:
+                    self._check()
+                rec.start()
+                if resume is None:   # a run killed before its first checkpoint resumes too
+                    self._write_checkpoint(schedule, rec)
+                while not rec.done():
+                    ts = time.perf_counter()
+                    self._snapshot.take(st)
+                    t_prev, step_prev = st.t_s, st.step
+                    problem = failure = None
+                    try:
+                        dt = self.next_dt(rec.next_stop())
+                        self.advance(dt)
+                        problem = self._check()
+                    except StepFailed as e:
+                        problem, st.t_s = e.cause, t_prev
+                    except Exception as e:   # a plugin's own error, named by where it was
+                        failure = PluginFailed(self._blame(e), _describe(e), t_prev,
+                                               step_prev + 1)
+                        failure.__cause__ = e
+                    if problem or failure:
+                        failed_at = st.t_s if problem else t_prev
+                        self._snapshot.restore(st)
+                        if problem:
+                            status, cause = "aborted", problem
+                            error = RunAborted(failed_at, step_prev + 1, problem)
+                        else:
+                            status, cause, error = "failed", str(failure), failure
+                        extra["failed_step"] = step_prev + 1
+                        self._where = "last good frame"
+                        rec.frame(label="last_good")
+                        break
+                    self._hook("sphframe_step_end", sim=self)
+                    wrote = rec.step_done(time.perf_counter() - ts)
+                    if stop.signal is not None:
+                        if not wrote:
+                            rec.frame()
+                        self._write_checkpoint(schedule, rec)
+                        status, cause = "interrupted", f"signal {signal.Signals(stop.signal).name}"
+                        error = RunInterrupted(stop.signal, st.t_s, st.step, self.out_dir)
+                        break
+                    if schedule.due(st.t_s):
+                        self._write_checkpoint(schedule, rec)
+                if status == "completed":
+                    self._write_checkpoint(schedule, rec)
+            except (PluginFailed, OSError) as e:
+                status = "failed"
+                if isinstance(e, OSError):
+                    e = PluginFailed(self._where, f"cannot write {e.filename or ''}: "
+                                     f"{e.strerror or e}".replace("write : ", "write: "),
+                                     st.t_s, st.step)
+                cause, error = str(e), e
+            finally:
+                rec.close_bar()
+                for w in self.writers:
+                    try:
+                        w.close()
+                    except Exception as e:   # keep the first error, if any
+                        if error is None:
+                            status, cause = "failed", f"writer '{w.name}' (close): {_describe(e)}"
+                            error = PluginFailed(f"writer '{w.name}' (close)", _describe(e))
+        extra["checkpoints"] = {"written": schedule.written, "last_bytes": schedule.bytes,
+                                "write_s": schedule.write_s}
         if status == "aborted":
-            raise RunAborted(failed_at, self.step, cause)
-        return summary
+            extra["steps"] = extra["failed_step"]
+        self.summary = rec.summary(status, cause, failed_at, extra)
+        if error is not None:
+            raise error
+        return self.summary
+
+    def _write_checkpoint(self, schedule, rec):
+        t0 = time.perf_counter()
+        size = self.save_checkpoint(schedule.path(self.state.step), rec)
+        schedule.done(self.state.t_s, size, time.perf_counter() - t0)
+
+
+def _untyped(table: dict) -> dict:
+    """A plugin table's parameters without its ``type`` (which chose the plugin)."""
+    return {k: v for k, v in table.items() if k != "type"}
+
+
+def _describe(e: BaseException) -> str:
+    """'ValueError: message' (and where in the plugin's code it was raised)."""
+    tb = traceback.extract_tb(e.__traceback__)
+    at = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+    return f"{type(e).__name__}: {e}{at}"
+
+
+class _StopFlag:
+    signal = None
+
+
+@contextmanager
+def _stop_signals():
+    """While running: SIGINT and SIGTERM ask the loop to stop after the current step."""
+    flag = _StopFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def ask(signum, frame):
+        if flag.signal is None:
+            flag.signal = signum
+            os.write(2, f"sphframe: {signal.Signals(signum).name}: stopping after this step\n"
+                     .encode())
+
+    old = {s: signal.signal(s, ask) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -57,12 +57,19 @@ def test_nan_stops_the_run_and_keeps_frames_and_the_last_good_state(tmp_path):
     assert summary["status"] == "aborted" and summary["steps"] == 7
     assert summary["failed_at_s"] == pytest.approx(0.007)
     assert summary["t_end_s"] == pytest.approx(0.006)  # the last good state
-    # frames at t = 0, 0.002, 0.004, 0.006 were kept; the last good state (after step 6) added
-    files = [d.get("file") for d in ET.parse(out / "particles.pvd").getroot().iter("DataSet")]
-    assert files[:4] == [f"frames/particles_{k:05d}.vtu" for k in range(4)]
-    assert files[-1] == "frames/particles_last_good.vtu"
+    # frames at t = 0, 0.002, 0.004, 0.006 were kept, under their own times
+    frames = [(float(d.get("timestep")), d.get("file"))
+              for d in ET.parse(out / "particles.pvd").getroot().iter("DataSet")]
+    assert [f for _, f in frames] == [f"frames/particles_{k:05d}.vtu" for k in range(4)]
+    # the last good state (after step 6) is its own time series, at its own time, marked
+    last_pvd = [(float(d.get("timestep")), d.get("file"))
+                for d in ET.parse(out / "particles_last_good.pvd").getroot().iter("DataSet")]
+    assert last_pvd == [(pytest.approx(0.006), "frames/particles_last_good.vtu")]
     last = meshio.read(out / "frames" / "particles_last_good.vtu")
-    assert np.isfinite(last.point_data["velocity"]).all()
+    assert (last.point_data["last_good"] == 1).all()
+    # every field is the state before the bad step, NaN-free (the roll-back restores them all)
+    for name, values in last.point_data.items():
+        assert np.isfinite(values).all(), name
     assert not list((out / "frames").glob("*.tmp")), "a temporary file was left behind"
 
 

@@ -36,7 +36,12 @@ def _no_disabled_plugins(monkeypatch):
 
 
 # ------------------------------------------------------------------ listings and help
-@pytest.mark.skipif(not CONSOLE_SCRIPT.exists(), reason="console script not installed")
+def test_the_console_script_is_installed():
+    # the README's install command puts `sphframe` next to the interpreter; the listing test
+    # below runs it, so a missing script must fail here rather than skip there
+    assert CONSOLE_SCRIPT.is_file(), f"no console script at {CONSOLE_SCRIPT}"
+
+
 def test_cases_lists_bundled_cases_with_description():
     res = run_cli("cases", script=True)
     assert res.returncode == 0, res.stderr

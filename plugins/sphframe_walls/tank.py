@@ -49,7 +49,8 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
     Neumann condition dP/dn = rho (v** - v_w) . n / dt (for fluid at rest v** = g dt: the
     hydrostatic term of Adami et al. 2012); the tangential part is the fluid's own pressure
     gradient, so a lone particle sliding along a wall gets no pressure support."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     for w in prange(k0, k1):
         num = 0.0
@@ -92,7 +93,8 @@ def _static_map(pairs, rho, own, n_fluid, g, min_fluid, rows, cols, weights, off
     """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays,
     over the fluid neighbours that have at least ``min_fluid`` fluid neighbours themselves;
     returns the number of entries, or -1 if ``rows`` is too short."""
-    count, index, rij, fk, wk, w0 = pairs
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
     dim = rij.shape[2]
     m = 0
     for k in range(own.shape[0]):
@@ -334,7 +336,7 @@ class Tank(Boundary):
             self._map_offset = np.zeros(len(self._own))
             self._g = np.asarray(self.ctx.gravity_m_s2, float)
         if self._map_w is None:
-            self._grow_map(len(self._own) * pairs[1].shape[1] // 2 + 16)
+            self._grow_map(len(self._own) * pairs.index.shape[1] // 2 + 16)
         while True:  # grows (rarely) when the fluid crowds the walls more than ever before
             m = _static_map(pairs, particles.density, self._own, self.n_fluid, self._g,
                             self.p["film_fluid_neighbours"], self._map_rows, self._map_cols,
@@ -363,6 +365,14 @@ class Tank(Boundary):
     def diagnostics(self):
         return {"wall_corrections": self.corrections, "deepest_penetration_m": self.deepest_m,
                 "deepest_penetration_over_dx": self.deepest_m / self.ctx.dx_m}
+
+    def state_dict(self):
+        # the wall particles never move: only the safeguard's counters carry over
+        return {"corrections": self.corrections, "deepest_m": self.deepest_m}
+
+    def load_state_dict(self, state):
+        self.corrections = int(state["corrections"])
+        self.deepest_m = float(state["deepest_m"])
 
     def outside(self, particles):
         return int(_count_outside(particles.position, self.n_fluid, self.lo, self.hi,
