@@ -81,8 +81,9 @@ def sphframe_configure(case):
 
 @hookspec
 def sphframe_run_start(sim):
-    """Called once after set-up, before the first step; ``sim`` is the
-    :class:`sphframe.Simulation` (particles, neighbours, time). Returns nothing."""
+    """Called once after set-up, before the first step, and again when a stopped run resumes
+    (``sim.t`` > 0 then); ``sim`` is the :class:`sphframe.Simulation` (particles, neighbours,
+    time). Returns nothing."""
 
 
 @hookspec
@@ -95,5 +96,6 @@ def sphframe_step_end(sim):
 
 @hookspec
 def sphframe_run_end(sim, summary):
-    """Called once when the run ends (normally or aborted); ``summary`` is the :class:`dict`
-    written to ``summary.json``, which a plugin may extend. Returns nothing."""
+    """Called once when the run ends, whatever the end (``summary["status"]`` is
+    ``completed``, ``aborted``, ``failed`` or ``interrupted``); ``summary`` is the
+    :class:`dict` written to ``summary.json``, which a plugin may extend. Returns nothing."""

@@ -212,6 +212,7 @@ def test_build_does_not_depend_on_thread_count():
     np.testing.assert_array_equal(a.index, b.index)
 
 
+@pytest.mark.validation  # a long run
 def test_verlet_reuse_gives_the_same_flow_as_rebuilding_every_step():
     # The scheduler reuses the neighbour table until particles may have crossed the skin; if its
     # criterion ever let a pair inside 2h go missing, the two runs would differ by far more than

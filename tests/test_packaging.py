@@ -8,9 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.validation  # a long run
 def test_a_wheel_install_registers_the_bundled_cases(tmp_path):
     wheels, site = tmp_path / "wheels", tmp_path / "site"
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",

@@ -22,6 +22,8 @@ import pytest
 
 import sphframe
 
+pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
+
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = dict(dx=0.05, output__progress=False)
 

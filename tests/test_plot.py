@@ -77,7 +77,11 @@ def test_hydrostatic_profile_of_the_last_frame(results):
     assert prof["t_s"] == pytest.approx(0.01)
     assert prof["H_m"] == 0.5 and prof["g_m_s2"] == pytest.approx(9.81)
     assert len(prof["depth_m"]) == results.particles.n_fluid
-    assert 0.9 < prof["bottom_ratio"] < 1.1             # 20 steps after a hydrostatic start
+    # the default scheme holds the hydrostatic state exactly, with P = 0 on the surface layer
+    # (at H - dx/2): the bottom layer (at dx/2) carries rho g (H - dx), not the continuum's
+    # rho g (H - dx/2). Measured 0.9473692 against 0.9473684 (21 December 2026).
+    H = prof["H_m"]
+    assert prof["bottom_ratio"] == pytest.approx((H - DX) / (H - DX / 2), rel=1e-5)
 
 
 def test_ritter_front_in_martin_moyce_units():

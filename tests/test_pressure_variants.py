@@ -83,8 +83,11 @@ def test_extrapolated_wall_pressure_is_hydrostatic(tmp_path):
 
 
 def test_extrapolated_wall_pressure_resists_fluid_moving_into_the_floor(tmp_path):
-    # fluid moving down at 1 m/s onto the floor: the wall pressure rises by about
-    # rho v dx / dt, the pressure that stops the normal motion within the step
+    # fluid moving down at v = 1 m/s onto the floor, at zero pressure: the projection's
+    # normal-velocity condition dP/dn = rho v / dt, extrapolated from each fluid neighbour and
+    # kernel-averaged, gives a floor particle P_w = (rho v / dt) sum_f W_wf (y_f - y_w) /
+    # sum_f W_wf (20.8 kPa here, about rho v dx / dt), the pressure that stops the normal
+    # motion within the step
     sim, p = _prepared(tmp_path, **{"boundaries.tank.wall_pressure": "extrapolated"})
     tank = sim.boundaries.items[0]
     dt, dx = 1.0e-3, sim.ctx.dx_m
@@ -93,9 +96,18 @@ def test_extrapolated_wall_pressure_resists_fluid_moving_into_the_floor(tmp_path
     p.velocity[a:b, 1] = -1.0
     p.pressure[a:b] = 0.0
     tank.update_pressure(p, sim.nbrs, dt)
-    floor = (p.position[b:, 1] < 0) & (p.position[b:, 1] > -dx) & (np.abs(p.position[b:, 0] - 0.5) < 0.3)
-    mean = p.pressure[b:][floor].mean()
-    assert mean == pytest.approx(RHO0 * 1.0 / dt * 2.0 * dx, rel=0.5)
+    pos, kernel = p.position, sim.ctx.kernel
+    floor = np.where((pos[b:, 1] < 0) & (pos[b:, 1] > -dx)
+                     & (np.abs(pos[b:, 0] - 0.5) < 0.3))[0] + b
+    assert len(floor) > 20
+    for w in floor:
+        d = pos[a:b] - pos[w]
+        r = np.linalg.norm(d, axis=1)
+        near = r < kernel.support
+        weight = kernel.w(r[near])
+        exact = RHO0 * 1.0 / dt * (weight * d[near, 1]).sum() / weight.sum()
+        assert p.pressure[w] == pytest.approx(exact, rel=1e-9)
+    assert p.pressure[floor].mean() == pytest.approx(RHO0 / dt * 1.04 * dx, rel=1e-3)
 
 
 def test_extrapolated_wall_pressure_is_hydrostatic_in_3d():

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
+
 ROOT = Path(__file__).resolve().parents[1]
 CASE = ["dam_break", "--dx", "0.04", "--tf", "0.3", "--threads", "2",
         "--set", "checkpoint.interval_s=0.02", "--set", "output.interval_s=0.02",

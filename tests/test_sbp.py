@@ -160,6 +160,7 @@ def test_the_correction_is_reported(tmp_path):
 # and restarted from zero each step, its conjugate gradients diverged there (residual 16x
 # the defect) and a mode grew at rest to 5e-4 m/s by 2 s. Regularised and warm-started, a
 # tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
+@pytest.mark.validation  # a long run
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
                        output__progress=False, tf=2.0)

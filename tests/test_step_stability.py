@@ -23,6 +23,8 @@ import pytest
 
 import sphframe
 
+pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
+
 CASES = Path(__file__).resolve().parent.parent / "cases"
 
 # the finite differences measure the exact step map: the solve is converged far below the
@@ -99,14 +101,15 @@ def test_projection_is_at_rest(projection_jacobian):
 
 def test_projection_step_has_no_growing_mode(projection_jacobian):
     # at a small step and at the step the default takes at rest (time.dt_max_s): measured
-    # 1 + 1.8e-10 at 5e-4 s and 1 + 1.1e-8 at 3e-3 s. At rest the surface correction's
+    # 1 + 1.8e-10 at 5e-4 s and 1 + 1.1e-8 at 3e-3 s (1 + 1.6e-10 and 1 + 7.5e-9 with the
+    # correction's carried warm start, 21 December 2026). At rest the surface correction's
     # warm-started, regularised column solve changes smoothly with the positions
     # (unregularised, a mode grew at rest).
     jac, sim = projection_jacobian
     if sim.dt > 5e-4:
         assert sim.dt == sim.case["time"]["dt_max_s"]
     growth = np.abs(np.linalg.eigvals(jac)).max()
-    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
+    assert growth <= 1.0 + 1e-7, f"largest |eigenvalue| of the step map = 1 + {growth - 1:.2e}"
 
 
 def test_projection_removes_gravity_at_rest_in_one_step():

@@ -16,6 +16,8 @@ import pytest
 
 import sphframe
 
+pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
+
 DATA = Path(__file__).parent / "data"
 G = 9.81
 
@@ -120,12 +122,13 @@ def test_still_tank_paper_scheme_pressure_and_walls(still_paper):
 
 
 def test_still_tank_paper_scheme_velocity_regression_guard(still_paper):
-    # Guards what the paper's scheme achieves (about 5 % of sqrt(gH) at dx = 0.02 m); its 1 %
-    # is the strict xfail below.
+    # Guards what the paper's scheme achieves: 6.36 % of sqrt(gH) at dx = 0.02 m, the largest
+    # from 1 s to 2 s (measured 21 December 2026, `sphframe run still_tank_paper --tf 2`); its
+    # 1 % is the strict xfail below.
     res, rec = still_paper
     t = np.array(rec.t)
     late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
-    assert late < 0.08, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
+    assert late < 0.068, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
 
 
 @pytest.mark.xfail(strict=True, reason="known limitation of the paper's scheme: with the "
@@ -360,7 +363,9 @@ def test_standing_wave_keeps_its_amplitude(standing_wave, scheme):
 # ---------------------------------------------------------------- 3-D without a rewrite
 def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
     # The core and the standard plugins are dimension-generic: a coarse 3-D tank runs through
-    # the same code; after 0.05 s the bottom layer carries its hydrostatic load within 10 %.
+    # the same code (the paper's scheme); after 0.05 s (100 steps) the bottom layer carries its
+    # hydrostatic load rho g (H - z) within 6 % (measured +4.7 %, 21 December 2026) and the
+    # fluid moves at under 5 % of sqrt(gH) (measured 3.4 %).
     import tomllib
 
     case = tomllib.loads((Path(__file__).parents[1] / "cases" / "still_tank_paper.toml")
@@ -378,7 +383,8 @@ def test_three_d_still_tank_holds_hydrostatic_pressure(tmp_path):
     z = p.position[:nf, 2]
     bottom = z < dx
     expected = (1000.0 * G * (0.3 - z[bottom])).mean()
-    assert abs(p.pressure[:nf][bottom].mean() / expected - 1.0) < 0.10
+    assert abs(p.pressure[:nf][bottom].mean() / expected - 1.0) < 0.06
+    assert np.linalg.norm(p.velocity[:nf], axis=1).max() < 0.05 * np.sqrt(G * 0.3)
     assert max(rec.outside) == 0
 
 
