@@ -72,7 +72,23 @@ class Scheme:
                       description=description)
 
 
-class Operator:
+class Stateful:
+    """What a plugin with state of its own saves in a checkpoint and gets back on resume
+    (operators, boundaries, writers; see docs/plugins.md, "Checkpoints: a plugin's state")."""
+
+    def state_dict(self) -> dict:
+        """What this plugin carries from one step to the next, for checkpoints: a dict of
+        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
+        checkpoint is written, between two steps. The default is ``{}``: state kept in
+        particle fields is saved with the particles and needs nothing here."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
+        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
+
+
+class Operator(Stateful):
     """One step of the time-integration pipeline: ``particles = op(particles, nbrs, dt)``.
 
     Subclasses set ``reads``/``writes`` (field names), ``declares`` (extra fields they create:
@@ -115,17 +131,6 @@ class Operator:
         """The numbers named by ``report_keys`` for the last call (e.g. iterations)."""
         return ()
 
-    def state_dict(self) -> dict:
-        """What this plugin carries from one step to the next, for checkpoints: a dict of
-        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
-        checkpoint is written, between two steps. The default is ``{}``: state kept in
-        particle fields is saved with the particles and needs nothing here."""
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
-        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
-
 
 class RheologyLaw:
     """A generalized-Newtonian law: apparent viscosity as a pure function ``eta(gamma_dot)``.
@@ -160,7 +165,7 @@ class PressureMap:
     offset: np.ndarray
 
 
-class Boundary:
+class Boundary(Stateful):
     """A boundary: makes its particles and applies its conditions.
 
     Lifecycle: :meth:`count` (for the memory check) → :meth:`blocks` (particles to add) →
@@ -237,17 +242,6 @@ class Boundary:
         """Numbers for ``summary.json`` under ``boundaries.<name>`` (e.g. leak counters)."""
         return {}
 
-    def state_dict(self) -> dict:
-        """What this plugin carries from one step to the next, for checkpoints: a dict of
-        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
-        checkpoint is written, between two steps. The default is ``{}``: state kept in
-        particle fields is saved with the particles and needs nothing here."""
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
-        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
-
 
 class BoundarySet:
     """All boundaries of a case, called in case-file order."""
@@ -290,7 +284,7 @@ class BoundarySet:
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
 
-class Writer:
+class Writer(Stateful):
     """Writes output frames into ``out_dir``; every file is written under a temporary name and
     renamed, so a killed run never leaves a half-written file."""
 
@@ -309,17 +303,6 @@ class Writer:
         """Write one frame at time ``t`` [s]; ``label`` names special frames (``"last_good"``,
         the state before a step that failed)."""
         raise NotImplementedError
-
-    def state_dict(self) -> dict:
-        """What this plugin carries from one step to the next, for checkpoints: a dict of
-        numpy arrays and JSON values (numbers, strings, lists, dicts). Called when a
-        checkpoint is written, between two steps. The default is ``{}``: state kept in
-        particle fields is saved with the particles and needs nothing here."""
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore what :meth:`state_dict` returned (arrays come back as numpy arrays), when a
-        run resumes from a checkpoint, after :meth:`setup` and before the first step."""
 
     def close(self) -> None:
         """Finish (e.g. the time-series index). Called once, also after an aborted run."""
