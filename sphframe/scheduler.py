@@ -494,13 +494,17 @@ class Simulation:
                         self._write_checkpoint(schedule, rec)
                 if status == "completed":
                     self._write_checkpoint(schedule, rec)
-            except (PluginFailed, OSError) as e:
-                status = "failed"
+            except PluginFailed as e:      # a hook that raised
+                status, cause, error = "failed", str(e), e
+            except Exception as e:         # a writer or a checkpoint: a full disk, a bug
                 if isinstance(e, OSError):
-                    e = PluginFailed(self._where, f"cannot write {e.filename or ''}: "
-                                     f"{e.strerror or e}".replace("write : ", "write: "),
-                                     st.t_s, st.step)
-                cause, error = str(e), e
+                    target = f" {e.filename}" if e.filename else ""
+                    what = f"cannot write{target}: {e.strerror or e}"
+                else:
+                    what = _describe(e)
+                error = PluginFailed(self._blame(e), what, st.t_s, st.step)
+                error.__cause__ = e
+                status, cause = "failed", str(error)
             finally:
                 rec.close_bar()
                 for w in self.writers:

@@ -186,3 +186,27 @@ def test_plugins_name_lists_parameters_from_their_declarations(capsys):
         assert key in out and p.describe() in out and p.doc in out
     assert cli.main(["plugins", "tnak"]) == 2
     assert "did you mean 'tank'" in capsys.readouterr().err
+
+
+class BrokenWriter(sphframe.Writer):
+    """Raises on its third frame."""
+
+    def write(self, p, t, step, label=None):
+        self.frames = getattr(self, "frames", 0) + 1
+        if self.frames == 3:
+            raise IndexError("frame buffer")
+
+
+class BrokenWriterPlugin:
+    @sphframe.hookimpl
+    def sphframe_register_writers(self, registry):
+        registry.add("broken", BrokenWriter)
+
+
+def test_an_exception_in_a_writer_names_it_and_writes_the_summary(tmp_path):
+    with pytest.raises(sphframe.PluginFailed) as info:
+        sphframe.run("dam_break", plugins=[BrokenWriterPlugin()], out=str(tmp_path / "r"),
+                     output__writers=["broken"], **QUICK)
+    assert "writer 'broken'" in str(info.value) and "IndexError: frame buffer" in str(info.value)
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "writer 'broken'" in summary["cause"]

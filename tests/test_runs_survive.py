@@ -77,7 +77,7 @@ def assert_same_run(a: Path, b: Path):
 
 def test_sigkill_at_a_random_step_then_resume_is_bitwise_the_straight_run(straight, tmp_path):
     seed = random.randrange(10 ** 6)
-    step = random.Random(seed).randrange(5, 105)
+    step = random.Random(seed).randrange(5, 90)   # of 110: margin to kill it before its end
     out = tmp_path / "run"
     proc = start("run", *CASE, "--out", str(out))
     wait_for_step(proc, out / "run.log", step)
