@@ -137,12 +137,12 @@ def make_output_dir(sim: Simulation, overwrite: bool = False) -> None:
 
 
 def resume_simulation(run_dir, plugins=(), entry_points: bool = True,
-                      threads: int | None = None) -> tuple[Simulation, tuple]:
-    """The :class:`Simulation` of a stopped run, and the checkpoint ``(arrays, meta)`` to
-    pass to :meth:`Simulation.run` as ``resume``. The run is set up again from its
-    ``case.toml`` with the thread count it ran with (or ``threads``), which keeps a resumed
-    run bit for bit the run it continues. Raises :class:`CaseError` if ``run_dir`` is no run
-    folder, has no usable checkpoint or has completed."""
+                      threads: int | None = None) -> tuple[Simulation, dict]:
+    """The :class:`Simulation` of a stopped run, restored from its newest checkpoint, and
+    that checkpoint's ``meta`` to pass to :meth:`Simulation.run` as ``resume``. The run is set
+    up again from its ``case.toml`` with the thread count it ran with (or ``threads``), which
+    keeps a resumed run bit for bit the run it continues. Raises :class:`CaseError` if
+    ``run_dir`` is no run folder, has no usable checkpoint or has completed."""
     folder = Path(run_dir)
     src = str(folder)
     if not rundir.is_run(folder):
@@ -179,7 +179,11 @@ def resume_simulation(run_dir, plugins=(), entry_points: bool = True,
         overrides["run.threads"] = threads
     resolved, pl, _ = load_case(folder / "case.toml", overrides, plugins, entry_points)
     sim = Simulation(resolved, pl, str(folder / "case.toml"))
-    return sim, (arrays, meta)
+    try:
+        sim.restore(arrays, meta)
+    except checkpoint.CheckpointError as e:
+        raise CaseError(src, None, f"{path.name}: {e}") from None
+    return sim, meta
 
 
 def run(case: str | Path | Mapping, plugins=(), entry_points: bool = True,
@@ -204,8 +208,8 @@ def run(case: str | Path | Mapping, plugins=(), entry_points: bool = True,
 def resume(run_dir, plugins=(), entry_points: bool = True,
            threads: int | None = None) -> RunResult:
     """Continue a stopped run in ``run_dir`` from its newest checkpoint to its end time."""
-    sim, ckpt = resume_simulation(run_dir, plugins, entry_points, threads)
-    summary = sim.run(resume=ckpt)
+    sim, meta = resume_simulation(run_dir, plugins, entry_points, threads)
+    summary = sim.run(resume=meta)
     return RunResult(sim.particles, summary, sim.case, sim.out_dir)
 
 

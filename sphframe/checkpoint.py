@@ -33,25 +33,12 @@ class CheckpointError(Exception):
     """A checkpoint cannot be read (missing, truncated, from another format or case)."""
 
 
-def _split(state: dict) -> tuple[dict, dict]:
-    arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray)}
-    rest = {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}
-    return arrays, rest
-
-
-def write(path: Path, state, nbrs, plugin_states: dict, recorder: dict, version: str) -> int:
-    """Write one checkpoint to ``path`` atomically; return its size [bytes]."""
-    arrays = {f"particles/{k}": v for k, v in state.particles.fields.items()}
-    arrays["neighbours/at_build"] = nbrs.at_build
-    plugins_meta = {}
-    for key, st in plugin_states.items():
-        arr, rest = _split(st)
-        arrays.update({f"plugins/{key}/{k}": v for k, v in arr.items()})
-        plugins_meta[key] = rest
-    meta = {"format": FORMAT, "version": version, "state": state.scalars(),
-            "neighbours": {"builds": nbrs.builds, "width": int(nbrs.index.shape[1])},
-            "plugins": plugins_meta, "recorder": recorder}
-    arrays["meta"] = np.array(json.dumps(meta))
+def write(path: Path, arrays: dict, meta: dict) -> int:
+    """Write one checkpoint (``arrays`` and ``meta`` from
+    :meth:`sphframe.state.RunState.capture`, plus the recorder's state) to ``path``
+    atomically; return its size [bytes]."""
+    arrays = dict(arrays)
+    arrays["meta"] = np.array(json.dumps({"format": FORMAT, **meta}))
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
@@ -72,14 +59,6 @@ def read(path: Path) -> tuple[dict, dict]:
         raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, this "
                               f"sphframe reads format {FORMAT}")
     return arrays, meta
-
-
-def plugin_state(arrays: dict, meta: dict, key: str) -> dict:
-    """The ``state_dict()`` saved for the plugin ``key`` (arrays and other values merged)."""
-    prefix = f"plugins/{key}/"
-    out = dict(meta["plugins"].get(key, {}))
-    out.update({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
-    return out
 
 
 def listing(run_dir: Path) -> list[Path]:

@@ -38,6 +38,7 @@ def _overrides(args) -> dict:
 
 
 def _start_message(sim, t_s: float) -> None:
+    """The line that starts a run (or a resumed one, from ``t_s`` [s])."""
     print(f"sphframe: {sim.source}: {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
           f"{sim.step_text()}, from t = {t_s:g} to {sim.case['time']['end_s']:g} s -> "
           f"{sim.out_dir}", file=sys.stderr)
@@ -67,7 +68,7 @@ def cmd_run(args) -> int:
         if given:
             raise CaseError("--resume", None, f"continues the run as it was set up; it takes no "
                                               f"{', '.join(given)} (only --threads)")
-        sim, ckpt = resume_simulation(args.resume, threads=args.threads)
+        sim, ckpt = resume_simulation(args.resume, threads=args.threads)   # restored
     else:
         if not args.case:
             raise CaseError("sphframe run", None, "give a case file or bundled case name, or "
@@ -81,7 +82,7 @@ def cmd_run(args) -> int:
             _failed_at_setup(case, source, out_dir, e)
             raise
         ckpt = None
-    _start_message(sim, ckpt[1]["state"]["t_s"] if ckpt else 0.0)
+    _start_message(sim, sim.t)
     try:
         s = sim.run(resume=ckpt)
     except RunAborted as e:

@@ -32,7 +32,7 @@ from .kernels import Kernel
 from .neighbours import NeighbourList
 from .particles import CORE_FIELDS, concatenate
 from .recorder import Recorder
-from .state import RunState, Snapshot
+from .state import RunState, Snapshot, StateMismatch
 from .sizing import BYTES_PER_PARTICLE, memory_limit_bytes
 from .threads import threads_for
 
@@ -150,6 +150,8 @@ class Simulation:
             writer.name = w
             self._load(f"writer '{w}' (setup)", writer.setup, p)
             self.writers.append(writer)
+        self.state.neighbours = self.nbrs
+        self.state.plugins = self.stateful()
         self._snapshot = Snapshot(self.state)
         self._land = None
         self.setup_s = time.perf_counter() - t0
@@ -399,39 +401,25 @@ class Simulation:
     def save_checkpoint(self, path: Path, recorder: Recorder) -> int:
         """Write the whole state to ``path`` (see :mod:`sphframe.checkpoint`); return bytes."""
         from . import __version__
-        states = {}
-        for key, obj in self.stateful().items():
-            self._where = f"{key.replace('.', ' ', 1)} (state_dict)"
-            states[key] = obj.state_dict()
         self._where = "checkpoint"
-        return checkpoint.write(path, self.state, self.nbrs, states, recorder.state_dict(),
-                                __version__)
+        arrays, meta = self.state.capture()
+        meta.update(version=__version__, recorder=recorder.state_dict())
+        return checkpoint.write(path, arrays, meta)
 
     def restore(self, arrays: dict, meta: dict) -> None:
         """Load a checkpoint's state (from :func:`sphframe.checkpoint.read`) into this run."""
-        p = self.particles
-        for k, arr in p.fields.items():
-            saved = arrays.get(f"particles/{k}")
-            if saved is None or saved.shape != arr.shape:
-                raise checkpoint.CheckpointError(
-                    f"the checkpoint does not match this case: field {k!r} is "
-                    f"{'missing' if saved is None else f'of shape {saved.shape}'}, the run has "
-                    f"{arr.shape}")
-            arr[...] = saved
-        self.state.set_scalars(meta["state"])
-        width = meta["neighbours"]["width"]
-        if width != self.nbrs.index.shape[1]:
-            self.nbrs.index = np.zeros((p.n, width), dtype=np.int32)
-        self.nbrs.build(np.ascontiguousarray(arrays["neighbours/at_build"]))
-        self.nbrs.builds = meta["neighbours"]["builds"]
-        for key, obj in self.stateful().items():
-            obj.load_state_dict(checkpoint.plugin_state(arrays, meta, key))
+        try:
+            self.state.restore(arrays, meta)
+        except StateMismatch as e:
+            raise checkpoint.CheckpointError(f"the checkpoint does not match this case: {e}") \
+                from None
 
     # ------------------------------------------------------------------ the run
-    def run(self, resume: tuple | None = None):
+    def run(self, resume: dict | None = None):
         """Run to ``time.end_s``; return the summary dict (also written to summary.json).
 
-        ``resume`` is a checkpoint ``(arrays, meta)`` to continue from. Raises
+        ``resume`` is the ``meta`` of the checkpoint this run was restored from with
+        :meth:`restore` (:func:`sphframe.api.resume_simulation` does both). Raises
         :class:`RunAborted` if the physics blows up, :class:`PluginFailed` if a plugin raises or
         a file cannot be written, :class:`RunInterrupted` after SIGINT/SIGTERM; in every case
         summary.json is written first, and a last good frame where the state went bad.
@@ -441,9 +429,7 @@ class Simulation:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         if resume is None:
             write_text(self.out_dir / "case.toml", to_toml(case))
-        else:
-            self.restore(*resume)
-        rec = Recorder(self, resume=None if resume is None else resume[1]["recorder"])
+        rec = Recorder(self, resume=None if resume is None else resume["recorder"])
         schedule = checkpoint.Schedule(case["checkpoint"], self.out_dir, st.t_s)
         status, cause, failed_at, error, extra = "completed", None, None, None, {}
         with _stop_signals() as stop:

@@ -210,3 +210,16 @@ def test_an_exception_in_a_writer_names_it_and_writes_the_summary(tmp_path):
     assert "writer 'broken'" in str(info.value) and "IndexError: frame buffer" in str(info.value)
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["status"] == "failed" and "writer 'broken'" in summary["cause"]
+
+
+def test_resuming_from_a_checkpoint_of_another_case_is_refused(tmp_path):
+    out = tmp_path / "r"
+    sphframe.run("dam_break", out=str(out), **QUICK)
+    summary = json.loads((out / "summary.json").read_text())
+    summary["status"] = "interrupted"            # as if stopped, then the case was edited
+    (out / "summary.json").write_text(json.dumps(summary))
+    case = out / "case.toml"
+    case.write_text(case.read_text().replace("dx_m = 0.05", "dx_m = 0.04"))
+    with pytest.raises(sphframe.CaseError) as info:
+        sphframe.resume(out)
+    assert "does not match this case" in str(info.value) and "field 'position'" in str(info.value)
