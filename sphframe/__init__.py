@@ -11,7 +11,7 @@ from .interfaces import (Boundary, BoundarySet, Context, Operator, PressureMap, 
                          Scheme, Writer)
 from .kernels import Kernel
 from .neighbours import NeighbourList
-from .params import Param
+from .params import REQUIRED, Param
 from .particles import DUMMY, FLUID, KIND_NAMES, WALL, Particles
 from .plugins import Plugins, hookimpl
 
@@ -22,6 +22,6 @@ __all__ = [
     "RunAborted", "RunInterrupted", "StepFailed",
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
     "Writer",
-    "Kernel", "NeighbourList", "Param", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
+    "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
     "Plugins", "hookimpl", "linalg", "operators",
 ]

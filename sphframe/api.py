@@ -62,14 +62,19 @@ def _override_error(e: CaseError, dotted: Mapping[str, Any]) -> CaseError:
     for k, v in dotted.items():
         related = (key == k or key.startswith(k + ".") or key.startswith(k + "[")
                    or k.startswith(key + ".") or k.startswith(key + "["))
-        if key and related:
+        law_changed = (k == "rheology.law" and key.startswith("rheology.")
+                       and key != "rheology.law")
+        if key and (related or law_changed):
             prefix = str(CaseError(e.source, e.key, ""))
             msg = str(e)[len(prefix):] if str(e).startswith(prefix) else str(e)
             try:
                 shown = _toml_value(v)
             except TypeError:
                 shown = repr(v)
-            new = CaseError(e.source, e.key, f"{msg} (set by the override {k}={shown})")
+            note = (f"set by the override {k}={shown}" if related else
+                    f"the override {k}={shown} chose another law and dropped the case's "
+                    f"[rheology] parameters: give the new law's with --set rheology.<key>=...")
+            new = CaseError(e.source, e.key, f"{msg} ({note})")
             new.__cause__ = e.__cause__
             return new
     return e
@@ -108,6 +113,11 @@ def load_case(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = 
         dotted[SHORTCUTS.get(k, k)] = v
         if k == "dt" and v is not None:   # a given step is a fixed step
             dotted.setdefault("time.step", "fixed")
+    law = dotted.get("rheology.law")
+    table = raw.get("rheology") if isinstance(raw, dict) else None
+    if isinstance(law, str) and isinstance(table, dict) and table.get("law") != law:
+        # another law: the old one's parameters mean nothing to it
+        raw = {**raw, "rheology": {}}
     try:
         raw = apply_overrides(raw, dotted, src)
         return resolve(raw, pl, src), pl, src

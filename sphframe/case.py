@@ -17,10 +17,9 @@ from typing import Any, Mapping
 
 from .errors import CaseError
 from .kernels import KERNEL_NAMES
-from .params import Param, suggest, validate
+from .params import REQUIRED, Param, suggest, validate
 from .sizing import BYTES_PER_PARTICLE, memory_limit_bytes
 
-REQUIRED = object()
 
 CORE_SCHEMA: dict[str, dict[str, Param]] = {
     "case": {

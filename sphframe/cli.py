@@ -181,8 +181,7 @@ def _plugin_detail(pl, name: str) -> int:
         print(f"  parameters ({tables.get(kind, kind)}):")
         width = max(len(k) for k in params)
         for key, p in params.items():
-            default = "(required)" if p.default is not None and repr(p.default).startswith(
-                "<object") else repr(p.default)
+            default = repr(p.default)
             print(f"    {key:<{width}}  default {default}; {p.describe()}")
             print(f"    {'':<{width}}  {p.doc}")
     return 0

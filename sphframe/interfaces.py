@@ -120,6 +120,13 @@ class Operator(Stateful):
         """Advance ``particles`` in place through this stage for a step ``dt`` [s]; return them."""
         raise NotImplementedError
 
+    def initial_fields(self, particles, nbrs) -> None:
+        """Called once before frame 0 of a new run, with the neighbour table built at the
+        initial positions: fill the output fields this step writes (a shear rate, free-surface
+        marks), so that frame 0 shows their initial values rather than zeros. Must not change
+        what the steps read (velocity, pressure, density, positions). The default does
+        nothing."""
+
     def max_dt(self, particles) -> float:
         """The largest stable step this operator allows now [s] (``inf`` if it sets no limit).
 

@@ -15,6 +15,16 @@ from typing import Any, Mapping
 
 from .errors import CaseError
 
+class _Required:
+    """The default of a parameter that has none: the case must give it."""
+
+    def __repr__(self) -> str:
+        return "(required)"
+
+
+#: ``Param(REQUIRED, ...)``: a parameter the case file must set (a missing one is a CaseError)
+REQUIRED = _Required()
+
 _TYPE_NAMES = {float: "a number", int: "an integer", str: "a string", bool: "true/false",
                list: "a list", dict: "a table"}
 

@@ -437,6 +437,7 @@ class Simulation:
                 self._hook("sphframe_run_start", sim=self)
                 if resume is None:
                     self._check()
+                    self._initial_fields()
                 rec.start()
                 if resume is None:   # a run killed before its first checkpoint resumes too
                     self._write_checkpoint(schedule, rec)
@@ -508,6 +509,17 @@ class Simulation:
         if error is not None:
             raise error
         return self.summary
+
+    def _initial_fields(self):
+        """Let every step fill its output fields at t = 0 (see
+        :meth:`Operator.initial_fields`). The table built for it is dropped again (``builds``
+        back to 0), so that the first step builds and sorts exactly as it always did."""
+        p = self.particles
+        self.nbrs.build(p.position)
+        for op in self.ops:
+            self._where = f"step '{op.name}' (initial_fields)"
+            op.initial_fields(p, self.nbrs)
+        self.nbrs.builds = 0
 
     def _write_checkpoint(self, schedule, rec):
         t0 = time.perf_counter()

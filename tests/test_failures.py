@@ -82,7 +82,7 @@ def test_an_exception_in_a_rheology_law_mid_run_names_the_law_exit_1(tmp_path, m
     assert "ZeroDivisionError: shear rate out of the law's range" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "rheology law 'exploding'" in summary["cause"]
-    assert summary["failed_step"] == 4
+    assert summary["failed_step"] == 3      # its 4th call: frame 0's, then steps 1 to 3
     last = meshio.read(out / "frames" / "particles_last_good.vtu")
     assert all(np.isfinite(v).all() for v in last.point_data.values())
     assert (out / "run.log").read_text().splitlines()[-1].startswith("# failed")

@@ -488,6 +488,11 @@ class PressureProjection(Operator):
             _map_csr(m.rows, m.cols, m.weights, m.offset_rows, m.offset, self.map_cols,
                      self.map_w, self.map_off, self.map_cursor)
 
+    def initial_fields(self, p, nbrs):
+        nf = p.n_fluid
+        p["free_surface"][:nf] = free_surface_marks(p, nbrs, self.ctx,
+                                                    self.p["free_surface_threshold"])[:nf]
+
     def __call__(self, p, nbrs, dt):
         nf, n = p.n_fluid, p.n
         pairs = nbrs.pairs(p.position)

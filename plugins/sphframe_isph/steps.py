@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from sphframe import FLUID, WALL, CaseError, Operator, Param
+from sphframe import FLUID, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
@@ -37,6 +37,16 @@ class BodyForce(Operator):
         g = float(np.linalg.norm(self.ctx.gravity_m_s2))
         c = self.ctx.case["time"]["force"]
         return c * math.sqrt(self.ctx.h_m / g) if g > 0 else math.inf
+
+
+@njit(cache=True)
+def _first_invalid(eta):
+    """Index of the first viscosity that is NaN, infinite or negative, or -1."""
+    for i in range(eta.shape[0]):
+        v = eta[i]
+        if not (v >= 0.0 and v < math.inf):
+            return i
+    return -1
 
 
 class Viscosity(Operator):
@@ -64,20 +74,37 @@ class Viscosity(Operator):
         self.tau = np.zeros((n, d, d))
         self.acc = np.zeros((n, d))
 
-    def __call__(self, p, nbrs, dt):
-        a, b = _fluid(p)
-        pairs = nbrs.pairs(p.position)  # at r^n
+    def _viscosity(self, p, pairs):
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
         sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
         sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
+
+    def initial_fields(self, p, nbrs):
+        self._viscosity(p, nbrs.pairs(p.position))
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        pairs = nbrs.pairs(p.position)  # at r^n
+        self._viscosity(p, pairs)
+        bad = _first_invalid(p["viscosity"])
+        if bad >= 0:
+            raise StepFailed(f"rheology law '{self.ctx.case['rheology']['law']}' returned "
+                             f"eta = {float(p['viscosity'][bad])!r} Pa s at shear rate "
+                             f"{p['shear_rate'][bad]:.6g} 1/s (particle id {p.id[bad]}); a "
+                             "viscosity must be finite and >= 0")
         sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
         sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 
     def max_dt(self, p):
-        nu = self.ctx.rheology.max_viscosity() / self.ctx.rho0_kg_m3
+        # the law's bound, or where it has none (shear-thickening) the largest viscosity of
+        # the last step, as the CFL limit takes the last step's largest speed
+        eta = self.ctx.rheology.max_viscosity()
+        if not math.isfinite(eta):
+            eta = float(p["viscosity"].max())
+        nu = eta / self.ctx.rho0_kg_m3
         c = self.ctx.case["time"]["viscous"]
         return c * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
 
@@ -213,6 +240,11 @@ class PressureExplicit(Operator):
         if self.p["laplacian"] == "consistent":
             self.corr = np.zeros((n, p.dim, p.dim))
             self.grad = np.zeros((n, p.dim))
+
+    def initial_fields(self, p, nbrs):
+        a, b = _fluid(p)
+        p["free_surface"][a:b] = free_surface_marks(p, nbrs, self.ctx,
+                                                    self.p["free_surface_threshold"])[a:b]
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
