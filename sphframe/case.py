@@ -83,6 +83,12 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "log_every": Param(100, "write a statistics line to run.log every N steps", int, ge=1),
         "progress": Param(True, "progress bar when the terminal is interactive", bool),
     },
+    "periodic": {
+        "x_m": Param([], "periodic along x: [lo, hi], the period's bounds [m]; a particle "
+                         "leaving through one re-enters through the other (empty: not "
+                         "periodic)", list),
+        "y_m": Param([], "periodic along y (3-D only): [lo, hi] [m]", list),
+    },
     "checkpoint": {
         "interval_s": Param(0.0, "simulated time between checkpoints (0: none by simulated "
                                  "time)", ge=0.0),
@@ -226,12 +232,13 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     case: dict[str, Any] = {}
     case["particles"] = _validate_section(raw, "particles", CORE_SCHEMA["particles"], src, None)
     dim = case["particles"]["dim"]
-    for name in ("case", "time", "physics", "fluid", "output", "checkpoint", "run"):
+    for name in ("case", "time", "physics", "fluid", "output", "periodic", "checkpoint", "run"):
         case[name] = _validate_section(raw, name, CORE_SCHEMA[name], src, dim)
     _check_name(case["case"]["name"], src)
     case["fluid"]["blocks"] = _validate_blocks(case["fluid"]["blocks"], src, dim)
     _check_blocks_fit(case, src)
     _check_support(case, src)
+    _check_periodic(case, src)
     _check_threads(case, src)
     _check_fluid_count(case, src)
 
@@ -380,6 +387,43 @@ def _check_blocks_fit(case, src):
     raise CaseError(src, "particles.dx_m",
                     f"value {dx!r} does not fit fluid.blocks[{n}]: its side {side:g} m along "
                     f"axis {k} holds {side / dx:.4g} particles, not a whole number{hint}")
+
+
+def periods(case) -> list[float]:
+    """The period along each axis [m] (0: not periodic) of a resolved case."""
+    per = case.get("periodic", {})
+    out = [0.0] * case["particles"]["dim"]
+    for k, key in enumerate(("x_m", "y_m")):
+        bounds = per.get(key) or []
+        if k < len(out) and len(bounds) == 2:
+            out[k] = bounds[1] - bounds[0]
+    return out
+
+
+def _check_periodic(case, src):
+    """A period is [lo, hi] along a leading axis, at least 3 search radii long, holding the
+    fluid blocks."""
+    pc, dim = case["particles"], case["particles"]["dim"]
+    radius = (2.0 * pc["h_over_dx"] + pc["skin_over_dx"]) * pc["dx_m"]
+    for k, key in enumerate(("x_m", "y_m")):
+        bounds = case["periodic"][key]
+        if not bounds:
+            continue
+        where = f"periodic.{key}"
+        if k >= dim - 1:
+            raise CaseError(src, where, f"value {bounds}: only the leading axes can be periodic "
+                                        f"(x in 2-D; x and y in 3-D), not the vertical one")
+        if len(bounds) != 2 or not bounds[1] > bounds[0]:
+            raise CaseError(src, where, f"value {bounds}: expected [lo, hi] with hi > lo")
+        if bounds[1] - bounds[0] < 3.0 * radius:
+            raise CaseError(src, where, f"value {bounds}: the period {bounds[1] - bounds[0]:g} m "
+                                        f"must be at least 3 search radii ({3 * radius:.6g} m "
+                                        "at this dx_m and h_over_dx)")
+        for n, b in enumerate(case["fluid"]["blocks"]):
+            if b["lo_m"][k] < bounds[0] - 1e-9 or b["hi_m"][k] > bounds[1] + 1e-9:
+                raise CaseError(src, f"fluid.blocks[{n}]", f"spans {b['lo_m'][k]:g} .. "
+                                f"{b['hi_m'][k]:g} m along the periodic axis, outside "
+                                f"{where} = {bounds}")
 
 
 def _check_support(case, src):

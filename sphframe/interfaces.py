@@ -25,7 +25,8 @@ class Context:
     density; ``gravity_m_s2`` body force per unit mass (array of length dim) [m/s^2];
     ``rheology`` the selected :class:`RheologyLaw` (or None); ``boundaries`` the
     :class:`BoundarySet`; ``case`` the resolved case dict; ``source`` the case file's name;
-    ``t_s`` the simulated time at the start of the current step [s] (kept by the scheduler).
+    ``t_s`` the simulated time at the start of the current step [s] (kept by the scheduler);
+    ``period_m`` the period along each axis [m] (0: not periodic, see ``[periodic]``).
     """
 
     dim: int
@@ -41,6 +42,7 @@ class Context:
     plugins: Any = None
     extras: dict = field(default_factory=dict)
     t_s: float = 0.0
+    period_m: Any = None
 
 
 @dataclass(frozen=True)

@@ -55,7 +55,7 @@ def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor, spos):
     for i in range(n):
         c = 0
         for k in range(dim):
-            c = c * ncell[k] + _cell_coord(pos[i, k], lo[k], inv_cell, ncell[k])
+            c = c * ncell[k] + _cell_coord(pos[i, k], lo[k], inv_cell[k], ncell[k])
         cell_of[i] = c
         cell_start[c + 1] += 1
     for c in range(cell_start.shape[0] - 1):
@@ -71,12 +71,14 @@ def _bin(pos, lo, inv_cell, ncell, cell_of, cell_start, order, cursor, spos):
 
 
 @njit(cache=True, parallel=True)
-def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, index, count, worst):
+def _search(pos, spos, lo, inv_cell, ncell, period, offsets, cell_start, order, r2, index,
+            count, worst):
     """Fill ``index``/``count``; return the largest neighbour count found (may exceed width).
 
     ``offsets`` are the neighbour-cell offsets of the leading dim - 1 axes; along the last
     axis the three cells c-1, c, c+1 are consecutive in the cell order, so each offset is one
-    contiguous run of ``spos``.
+    contiguous run of ``spos``. A leading axis with ``period[k] > 0`` wraps: its cells are
+    neighbours across the seam, and distances along it are minimum images.
     """
     n, dim = pos.shape
     width = index.shape[1]
@@ -88,9 +90,11 @@ def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, inde
         x1 = pos[i, 1] if dim > 1 else 0.0
         x2 = pos[i, 2] if dim > 2 else 0.0
         # the home cell's coordinates as scalars (no per-particle array allocation), dim <= 3
-        h0 = _cell_coord(x0, lo[0], inv_cell, ncell[0])
-        h1 = _cell_coord(x1, lo[1], inv_cell, ncell[1]) if dim > 1 else 0
-        h2 = _cell_coord(x2, lo[2], inv_cell, ncell[2]) if dim > 2 else 0
+        h0 = _cell_coord(x0, lo[0], inv_cell[0], ncell[0])
+        h1 = _cell_coord(x1, lo[1], inv_cell[1], ncell[1]) if dim > 1 else 0
+        h2 = _cell_coord(x2, lo[2], inv_cell[2], ncell[2]) if dim > 2 else 0
+        p0 = period[0]
+        p1 = period[1] if dim > 2 else 0.0   # only leading axes are periodic
         hl = h0 if last == 0 else (h1 if last == 1 else h2)
         l0 = max(hl - 1, 0)
         l1 = min(hl + 1, nl - 1)
@@ -99,7 +103,9 @@ def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, inde
             inside = True
             for k in range(last):
                 ck = (h0 if k == 0 else h1) + offsets[o, k]
-                if ck < 0 or ck >= ncell[k]:
+                if period[k] > 0.0:
+                    ck = ck % ncell[k]
+                elif ck < 0 or ck >= ncell[k]:
                     inside = False
                     break
                 c = c * ncell[k] + ck
@@ -108,7 +114,11 @@ def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, inde
             c *= nl
             for s in range(cell_start[c + l0], cell_start[c + l1 + 1]):
                 d0 = x0 - spos[s, 0]
+                if p0 > 0.0:
+                    d0 -= p0 * np.rint(d0 / p0)
                 d1 = x1 - spos[s, 1] if dim > 1 else 0.0
+                if p1 > 0.0:
+                    d1 -= p1 * np.rint(d1 / p1)
                 d2 = x2 - spos[s, 2] if dim > 2 else 0.0
                 if d0 * d0 + d1 * d1 + d2 * d2 < r2:
                     j = order[s]
@@ -123,15 +133,25 @@ def _search(pos, spos, lo, inv_cell, ncell, offsets, cell_start, order, r2, inde
 
 
 @njit(cache=True, parallel=True)
-def _max_displacement(pos, ref):
+def _max_displacement(pos, ref, period):
     dmax = 0.0
     for i in prange(pos.shape[0]):
         d2 = 0.0
         for k in range(pos.shape[1]):
             d = pos[i, k] - ref[i, k]
+            if period[k] > 0.0:   # a particle wrapped across the seam moved by d - L
+                d -= period[k] * np.rint(d / period[k])
             d2 += d * d
         dmax = max(dmax, d2)
     return math.sqrt(dmax)
+
+
+@njit(cache=True, parallel=True)
+def _wrap(pos, lo, period):
+    for i in prange(pos.shape[0]):
+        for k in range(pos.shape[1]):
+            if period[k] > 0.0:
+                pos[i, k] = lo[k] + (pos[i, k] - lo[k]) % period[k]
 
 
 @njit(cache=True)
@@ -145,10 +165,12 @@ def _fluid_order(order, n_fluid, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _pair_geometry(pos, count, index, kern, r2max, pcount, pindex, rij, fk, wk):
+def _pair_geometry(pos, count, index, kern, r2max, period, pcount, pindex, rij, fk, wk):
     """Compact the Verlet table to the pairs inside the kernel support and store, per pair,
     r_ij = r_i - r_j, F(r_ij) and W(r_ij) (so later passes evaluate no kernel)."""
     dim = pos.shape[1]
+    p0 = period[0]
+    p1 = period[1] if dim > 2 else 0.0
     for i in prange(pos.shape[0]):
         m = 0
         x0 = pos[i, 0]
@@ -157,7 +179,11 @@ def _pair_geometry(pos, count, index, kern, r2max, pcount, pindex, rij, fk, wk):
         for n in range(count[i]):
             j = index[i, n]
             d0 = x0 - pos[j, 0]
+            if p0 > 0.0:   # the minimum image across a periodic seam
+                d0 -= p0 * np.rint(d0 / p0)
             d1 = x1 - pos[j, 1] if dim > 1 else 0.0
+            if p1 > 0.0:
+                d1 -= p1 * np.rint(d1 / p1)
             d2 = x2 - pos[j, 2] if dim > 2 else 0.0
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             f, w = kernel_fw(math.sqrt(r2), kern)
@@ -188,7 +214,8 @@ class NeighbourList:
     their separation vectors and kernel values, computed once per set of positions.
     """
 
-    def __init__(self, dim: int, n: int, radius: float, lo, hi, width: int = 48, kernel=None):
+    def __init__(self, dim: int, n: int, radius: float, lo, hi, width: int = 48, kernel=None,
+                 period=None):
         self.dim, self.n, self.radius = dim, n, float(radius)
         self.kernel = kernel
         if kernel is not None and kernel.support > self.radius * (1.0 + 1e-12):
@@ -200,10 +227,21 @@ class NeighbourList:
         self._derived = {}
         self.lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
+        self.period = np.zeros(dim) if period is None else np.asarray(period, dtype=np.float64)
+        if self.period[-1] > 0 or np.any(self.period < 0):
+            raise ValueError("only leading axes (x, and y in 3-D) can be periodic")
         # cells a hair larger than the radius: rounding in floor() can never put two points
         # closer than the radius two cells apart
-        self.inv_cell = (1.0 - 1e-9) / self.radius
+        self.inv_cell = np.full(dim, (1.0 - 1e-9) / self.radius)
         self.ncell = np.maximum(1, np.ceil((hi - self.lo) * self.inv_cell).astype(np.int64) + 1)
+        for k in np.flatnonzero(self.period):
+            # a whole number of cells, each at least the radius, tiles the period [lo, lo + L)
+            cells = int(math.floor(self.period[k] * (1.0 - 1e-9) / self.radius))
+            if cells < 3:
+                raise ValueError(f"a period of {self.period[k]} m along axis {k} must be at "
+                                 f"least 3 search radii ({3 * self.radius:.6g} m)")
+            self.ncell[k] = cells
+            self.inv_cell[k] = cells / self.period[k]
         ncells = int(np.prod(self.ncell))
         # offsets of the leading axes only; the search scans the last axis as one run
         lead = list(itertools.product((-1, 0, 1), repeat=dim - 1))
@@ -221,20 +259,20 @@ class NeighbourList:
 
     def max_displacement(self, pos: np.ndarray) -> float:
         """Largest distance any particle moved since the last :meth:`build` [m]."""
-        return _max_displacement(pos, self.at_build) if self.builds else math.inf
+        return _max_displacement(pos, self.at_build, self.period) if self.builds else math.inf
 
     def build(self, pos: np.ndarray) -> None:
         """Rebuild the table for positions ``pos`` (n, dim) [m]."""
         _bin(pos, self.lo, self.inv_cell, self.ncell, self.cell_of, self.cell_start,
              self.order, self.cursor, self.spos)
-        worst = _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.offsets,
-                        self.cell_start, self.order, self.radius ** 2, self.index, self.count,
-                        self._worst)
+        worst = _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.period,
+                        self.offsets, self.cell_start, self.order, self.radius ** 2, self.index,
+                        self.count, self._worst)
         if worst > self.index.shape[1]:  # rare: grow once, with head room, and redo
             self.index = np.zeros((self.n, int(worst * 1.25) + 4), dtype=np.int32)
-            _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.offsets,
-                    self.cell_start, self.order, self.radius ** 2, self.index, self.count,
-                    self._worst)
+            _search(pos, self.spos, self.lo, self.inv_cell, self.ncell, self.period,
+                    self.offsets, self.cell_start, self.order, self.radius ** 2, self.index,
+                    self.count, self._worst)
         self.at_build[:] = pos
         self.builds += 1
         self._fresh = False
@@ -294,9 +332,15 @@ class NeighbourList:
         if not self._fresh:
             t = self._pairs
             _pair_geometry(pos, self.count, self.index, self.kernel.tuple,
-                           self.kernel.support ** 2, t.count, t.index, t.rij, t.f, t.w)
+                           self.kernel.support ** 2, self.period, t.count, t.index, t.rij, t.f,
+                           t.w)
             self._fresh = True
         return self._pairs
+
+    def wrap(self, pos: np.ndarray) -> None:
+        """Put positions that crossed a periodic seam back into [lo, lo + period) (in place)."""
+        if np.any(self.period):
+            _wrap(pos, self.lo, self.period)
 
     def fluid_order(self, n_fluid: int, out: np.ndarray) -> None:
         """Write into ``out`` the fluid indices in cell order (valid after :meth:`build`)."""

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from . import checkpoint, geometry
-from .case import to_toml
+from .case import periods, to_toml
 from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
 from .fileio import write_text
 from .interfaces import BoundarySet, Context
@@ -99,7 +99,8 @@ class Simulation:
         self.ctx = Context(dim=dim, dx_m=dx, h_m=kernel.h, kernel=kernel,
                            rho0_kg_m3=fl["rho0_kg_m3"],
                            gravity_m_s2=np.asarray(case["physics"]["gravity_m_s2"], float),
-                           case=case, source=source, plugins=plugins)
+                           case=case, source=source, plugins=plugins,
+                           period_m=np.asarray(periods(case)))
         if "rheology" in case:
             law_name = case["rheology"]["law"]
             law = plugins.rheology.get(law_name)
@@ -137,8 +138,13 @@ class Simulation:
         margin = case["run"]["domain_margin_m"]
         grid_lo = np.where(np.isfinite(lo), lo, p.position.min(axis=0) - margin)
         grid_hi = np.where(np.isfinite(hi), hi, p.position.max(axis=0) + margin)
+        period = np.asarray(periods(case))
+        for k, key in enumerate(("x_m", "y_m")[: dim - 1]):
+            if period[k] > 0:   # the grid is the period; particles wrap, never escape
+                grid_lo[k], grid_hi[k] = case["periodic"][key]
+                self.domain[0][k], self.domain[1][k] = -np.inf, np.inf
         self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, grid_lo, grid_hi,
-                                  kernel=kernel)
+                                  kernel=kernel, period=period)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
         self._scratch = {}
@@ -372,6 +378,7 @@ class Simulation:
         self.boundaries.move(p, st.t_s, dt)
         self._where = "boundaries (enforce)"
         st.corrected += self.boundaries.enforce(p)
+        self.nbrs.wrap(p.position)   # through a periodic seam: back into the period
         st.t_s = self._land if self._land is not None else st.t_s + dt
         self._land = None
         st.step += 1

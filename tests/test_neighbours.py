@@ -244,3 +244,66 @@ def test_verlet_reuse_gives_the_same_flow_as_rebuilding_every_step():
     assert builds_a < builds_b  # the table really was reused
     pa, pb = pos_a[np.argsort(id_a)], pos_b[np.argsort(id_b)]
     assert np.abs(pa - pb).max() < 1e-9
+
+
+# ---------------------------------------------------------------- periodic axes
+def _periodic_brute(pos, radius, period):
+    """Neighbours by brute force with minimum-image distances along the periodic axes."""
+    d = pos[:, None, :] - pos[None, :, :]
+    per = np.asarray(period, float)
+    wrap = per > 0
+    d[..., wrap] -= per[wrap] * np.rint(d[..., wrap] / per[wrap])
+    r2 = (d ** 2).sum(axis=-1)
+    np.fill_diagonal(r2, np.inf)
+    return [set(np.flatnonzero(row < radius ** 2)) for row in r2], d
+
+
+@pytest.mark.parametrize("dim,period", [(2, (0.37, 0.0)), (3, (0.31, 0.0, 0.0)),
+                                        (3, (0.0, 0.29, 0.0)), (3, (0.33, 0.3, 0.0))])
+def test_periodic_search_matches_brute_force_across_the_seam(dim, period):
+    from sphframe import Kernel
+    from sphframe.neighbours import NeighbourList
+    rng = np.random.default_rng(7)
+    lo = np.zeros(dim)
+    hi = np.where(np.asarray(period) > 0, period, 0.25)
+    pos = rng.uniform(lo, hi, size=(500 if dim == 2 else 900, dim))
+    kernel = Kernel("cubic_spline", dim, 0.035)
+    radius = kernel.support + 0.01
+    nl = NeighbourList(dim, len(pos), radius, lo, hi, kernel=kernel, period=period)
+    nl.build(pos)
+    want, d = _periodic_brute(pos, radius, period)
+    got = [set(nl.index[i, : nl.count[i]].tolist()) for i in range(len(pos))]
+    assert got == want
+    across = sum(1 for i, s in enumerate(want) for j in s
+                 if np.any(np.abs(pos[i] - pos[j])[np.asarray(period) > 0] > radius))
+    assert across > 100                       # the seam is really crossed
+    # the pair table: minimum-image separations and kernel values, inside the support only
+    pairs = nl.pairs(pos)
+    for i in range(0, len(pos), 7):
+        js = pairs.index[i, : pairs.count[i]]
+        inside = {j for j in want[i] if np.linalg.norm(d[i, j]) < kernel.support}
+        assert set(js.tolist()) == inside
+        np.testing.assert_allclose(pairs.rij[i, : pairs.count[i]], d[i, js], atol=1e-15)
+        np.testing.assert_allclose(pairs.w[i, : pairs.count[i]],
+                                   kernel.w(np.linalg.norm(d[i, js], axis=1)), rtol=1e-12,
+                                   atol=1e-12 * float(kernel.w(0.0)))
+
+
+def test_periodic_wrap_and_displacement():
+    from sphframe.neighbours import NeighbourList
+    nl = NeighbourList(2, 2, 0.05, (0.0, 0.0), (0.4, 0.2), period=(0.4, 0.0))
+    pos = np.array([[0.399, 0.1], [0.2, 0.1]])
+    nl.build(pos)
+    pos[0, 0] += 0.002                         # across the seam
+    assert nl.max_displacement(pos) == pytest.approx(0.002, abs=1e-12)
+    nl.wrap(pos)
+    assert pos[0, 0] == pytest.approx(0.001, abs=1e-12) and pos[1, 0] == 0.2
+    assert nl.max_displacement(pos) == pytest.approx(0.002, abs=1e-12)
+
+
+def test_a_period_shorter_than_three_radii_or_along_the_last_axis_is_refused():
+    from sphframe.neighbours import NeighbourList
+    with pytest.raises(ValueError, match="at least 3 search radii"):
+        NeighbourList(2, 1, 0.1, (0.0, 0.0), (0.25, 1.0), period=(0.25, 0.0))
+    with pytest.raises(ValueError, match="only leading axes"):
+        NeighbourList(2, 1, 0.1, (0.0, 0.0), (1.0, 1.0), period=(0.0, 1.0))

@@ -425,6 +425,12 @@ class PressureProjection(Operator):
                             f"value {params['max_correction_gain']}: must equal "
                             f"steps.pressure_correction.max_correction_gain "
                             f"({pc.get('max_correction_gain')})")
+        if self.sbp and ctx.period_m is not None and np.any(ctx.period_m > 0):
+            # its column moments use absolute positions, which jump at a seam
+            raise CaseError(ctx.source, "steps.pressure_projection.surface_correction",
+                            "value true: the surface correction does not work across a "
+                            "periodic seam yet; with [periodic] use scheme.name = "
+                            "'projection' (or set surface_correction = false)")
         if self.sbp:  # the correction's solver too, in run.log and summary.json
             self.report_keys = self.report_keys + ("sbp_iterations", "sbp_residual")
         self._last = (0, 0.0, 0, 0.0)

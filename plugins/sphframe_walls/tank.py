@@ -222,6 +222,19 @@ class Tank(Boundary):
         self.hi = self.lo + np.asarray(params["size_m"], float)
         if np.any(self.hi <= self.lo):
             raise CaseError(src, f"{key}.size_m", f"value {params['size_m']} must be > 0 on every axis")
+        # along a periodic axis the tank has no side walls: its floor (and lid) run through
+        # the seam, and it must span the period exactly
+        period = ctx.period_m if ctx.period_m is not None else np.zeros(ctx.dim)
+        self.periodic = np.asarray(period) > 0
+        for k in np.flatnonzero(self.periodic):
+            bounds = ctx.case["periodic"][("x_m", "y_m")[k]]
+            if abs(self.lo[k] - bounds[0]) > 1e-9 or abs(self.hi[k] - bounds[1]) > 1e-9:
+                raise CaseError(src, f"{key}.size_m", f"the tank spans {self.lo[k]:g} .. "
+                                f"{self.hi[k]:g} m along periodic axis {k}; it must span the "
+                                f"period {bounds} exactly (origin_m and size_m)")
+        # the safeguard's box: no bound along a periodic axis (particles wrap there)
+        self._guard_lo = np.where(self.periodic, -np.inf, self.lo)
+        self._guard_hi = np.where(self.periodic, np.inf, self.hi)
         need = int(math.ceil(ctx.kernel.support / ctx.dx_m - 0.5))
         if params["layers"] < need:
             raise CaseError(src, f"{key}.layers", f"value {params['layers']} does not fill the "
@@ -237,11 +250,13 @@ class Tank(Boundary):
         if self._points is None:
             dx, L, dim = self.ctx.dx_m, self.p["layers"], self.ctx.dim
             n_in = [int(round((b - a) / dx)) for a, b in zip(self.lo, self.hi)]
-            axes = [self.lo[k] + (np.arange(-L, n_in[k] + L) + 0.5) * dx for k in range(dim)]
+            axes = [self.lo[k] + (np.arange(0 if self.periodic[k] else -L,
+                                            n_in[k] + (0 if self.periodic[k] else L)) + 0.5) * dx
+                    for k in range(dim)]
             if not self.p["closed_top"]:
                 axes[-1] = self.lo[-1] + (np.arange(-L, n_in[-1]) + 0.5) * dx
             grid = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
-            depth = np.max(np.maximum(self.lo - grid, grid - self.hi), axis=1)
+            depth = np.max(np.maximum(self._guard_lo - grid, grid - self._guard_hi), axis=1)
             keep = depth > 0
             grid, depth = grid[keep], depth[keep]
             layer = np.ceil(depth / dx - 1e-9).astype(int) - 1
@@ -251,7 +266,8 @@ class Tank(Boundary):
     def count(self):
         dx, L = self.ctx.dx_m, self.p["layers"]
         n_in = [int(round((b - a) / dx)) for a, b in zip(self.lo, self.hi)]
-        full = np.prod([n + 2 * L for n in n_in[:-1]] + [n_in[-1] + L * (2 if self.p["closed_top"] else 1)])
+        full = np.prod([n + (0 if per else 2 * L) for n, per in zip(n_in[:-1], self.periodic)]
+                       + [n_in[-1] + L * (2 if self.p["closed_top"] else 1)])
         return int(full - np.prod(n_in))
 
     def blocks(self):
@@ -356,8 +372,9 @@ class Tank(Boundary):
     def enforce(self, particles):
         if not self.p["safeguard"]:
             return 0
-        moved, depth = _push_back(particles.position, particles.velocity, self.n_fluid, self.lo,
-                                  self.hi, self.p["closed_top"], 0.05 * self.ctx.dx_m)
+        moved, depth = _push_back(particles.position, particles.velocity, self.n_fluid,
+                                  self._guard_lo, self._guard_hi, self.p["closed_top"],
+                                  0.05 * self.ctx.dx_m)
         self.deepest_m = max(self.deepest_m, depth)
         self.corrections += int(moved)
         return int(moved)
@@ -375,5 +392,6 @@ class Tank(Boundary):
         self.deepest_m = float(state["deepest_m"])
 
     def outside(self, particles):
-        return int(_count_outside(particles.position, self.n_fluid, self.lo, self.hi,
+        return int(_count_outside(particles.position, self.n_fluid, self._guard_lo,
+                                  self._guard_hi,
                                   self.p["closed_top"]))
