@@ -27,9 +27,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "docs" / "examples" / "sphframe_casson"))
 
+import importlib.metadata  # noqa: E402
+
 import sphframe  # noqa: E402
 import sphframe_casson  # noqa: E402
 from sphframe.plugins import Plugins  # noqa: E402
+
+# installed (pip install docs/examples/sphframe_casson): found by its entry point; else passed
+EXTRA = () if importlib.metadata.entry_points(group="sphframe", name="casson") else (
+    sphframe_casson,)
 
 LAWS = {"bingham": {"law": "bingham", "tau_y_Pa": 0.01, "mu_p_Pa_s": 1e-3, "m_s": 1.0},
         "casson": {"law": "casson", "tau_y_Pa": 0.01, "mu_inf_Pa_s": 1e-3, "m_s": 1.0}}
@@ -39,7 +45,7 @@ def law_alone(n: int, calls: int = 2000) -> dict:
     gamma = np.logspace(-4, 4, n)
     np.random.default_rng(1).shuffle(gamma)
     out = np.empty(n)
-    reg = Plugins(extra=(sphframe_casson,), entry_points=True).rheology
+    reg = Plugins(extra=EXTRA, entry_points=True).rheology
     res = {}
     for name, table in LAWS.items():
         law = reg.get(name)(params={k: v for k, v in table.items() if k != "law"})
@@ -57,7 +63,7 @@ def in_the_dam_break(dx: float, tf: float, repeat: int) -> dict:
     for _ in range(repeat):
         for name, table in LAWS.items():
             with tempfile.TemporaryDirectory() as tmp:
-                res = sphframe.run("dam_break", plugins=[sphframe_casson], dx=dx, tf=tf,
+                res = sphframe.run("dam_break", plugins=list(EXTRA), dx=dx, tf=tf,
                                    threads=2, out=f"{tmp}/r", rheology=table,
                                    output__writers=[], output__progress=False)
             s = res.summary

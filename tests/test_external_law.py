@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -20,8 +21,12 @@ PACKAGE = ROOT / "docs" / "examples" / "sphframe_casson"
 def site(tmp_path_factory):
     """The package installed (not editable) into a folder of its own."""
     target = tmp_path_factory.mktemp("casson_site")
+    source = tmp_path_factory.mktemp("casson_src") / "sphframe_casson"
+    # a copy, so that the build leaves nothing in the repository
+    shutil.copytree(PACKAGE, source, ignore=shutil.ignore_patterns("build", "*.egg-info",
+                                                                   "__pycache__"))
     r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
-                        str(target), str(PACKAGE)], capture_output=True, text=True,
+                        str(target), str(source)], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
     return target
