@@ -243,6 +243,14 @@ class Boundary(Stateful):
         """Last-resort no-penetration: put back fluid that crossed the boundary; return how many."""
         return 0
 
+    def wall_distance(self, particles, out) -> bool:
+        """Distances to this boundary's wall surfaces [m], for no-slip conditions that mirror
+        the fluid's velocity (Morris et al. 1997): lower ``out[i]`` for each fluid particle to
+        its distance from the nearest wall surface if that is smaller, and set ``out`` of this
+        boundary's own particles to their depth behind the surface. Return False (the
+        default) if the boundary has no such geometry."""
+        return False
+
     def outside(self, particles) -> int:
         """How many fluid particles are on the wrong side of this boundary now."""
         return 0
@@ -272,6 +280,12 @@ class BoundarySet:
 
     def enforce(self, particles) -> int:
         return sum(b.enforce(particles) for b in self.items)
+
+    def wall_distance(self, particles, out) -> list:
+        """Fill ``out`` (see :meth:`Boundary.wall_distance`; fluid entries start at inf);
+        return the boundaries that have no wall geometry."""
+        out[: particles.n_fluid] = np.inf
+        return [b for b in self.items if not b.wall_distance(particles, out)]
 
     def outside(self, particles) -> int:
         return sum(b.outside(particles) for b in self.items)

@@ -344,6 +344,47 @@ def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
+def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max, n_fluid, i0,
+                      i1, out):
+    """Morris et al. (1997) viscous acceleration ``(1/rho div(eta grad v))_i = sum_j m_j
+    (eta_i + eta_j) (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) (v_i - v_j)`` [m/s^2]
+    into ``out`` (n, dim); ``eta`` [Pa s] per particle, ``eta2`` [m^2] the regularisation
+    (0.01 h^2). With ``mirror_max > 0`` a boundary particle j (index >= n_fluid) takes Morris'
+    no-slip velocity ``v_j = -min(d_j / d_i, mirror_max) v_i``, with ``wall_distance`` d [m]
+    the distance from the wall surface (into the fluid for fluid particles, behind the
+    surface for boundary ones), so that the velocity vanishes on the surface itself; with
+    ``mirror_max = 0`` boundary particles keep their own velocity."""
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
+    dim = rij.shape[2]
+    for i in prange(i0, i1):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        di = wall_distance[i] if mirror_max > 0.0 else 0.0
+        for n in range(count[i]):
+            j = index[i, n]
+            r0, r1, r2 = _sep(rij, i, n, dim)
+            rr = r0 * r0 + r1 * r1 + r2 * r2
+            c = (mass[j] * (eta[i] + eta[j]) * rr * fk[i, n]
+                 / (rho[i] * rho[j] * (rr + eta2)))
+            if j >= n_fluid and mirror_max > 0.0:
+                s = 1.0 + min(wall_distance[j] / max(di, 1e-300), mirror_max)
+                a0 += c * s * v[i, 0]
+                a1 += c * s * v[i, 1] if dim > 1 else 0.0
+                a2 += c * s * v[i, 2] if dim > 2 else 0.0
+            else:
+                a0 += c * (v[i, 0] - v[j, 0])
+                a1 += c * (v[i, 1] - v[j, 1]) if dim > 1 else 0.0
+                a2 += c * (v[i, 2] - v[j, 2]) if dim > 2 else 0.0
+        out[i, 0] = a0
+        if dim > 1:
+            out[i, 1] = a1
+        if dim > 2:
+            out[i, 2] = a2
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
     """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
     ``[j0, j1)`` only (normally the fluid) [m/s]."""

@@ -53,10 +53,32 @@ class Viscosity(Operator):
     """Eqs. 9-12: v** = v* + dt (1/rho) div tau with tau = 2 eta(gamma_dot) D.
 
     eta comes from the case's rheology law (``[rheology]``); this step does not know which law
-    it calls. Wall particles (velocity 0) enter the velocity gradient, which gives no-slip walls.
-    Writes the fields ``shear_rate`` [1/s] and ``viscosity`` [Pa s] for output.
+    it calls. ``form = "divergence"`` (the paper): tau from the velocity gradient, then its
+    divergence; wall particles (velocity 0) enter the velocity gradient, which gives no-slip
+    walls. ``form = "laplacian"``: Morris et al. (1997)'s pairwise (1/rho) div(eta grad v) with
+    eta_i + eta_j, and with ``wall_velocity = "mirror"`` Morris' no-slip velocities on the
+    boundary particles, -min(d_w/d_f, mirror_max) v_f, which put the no-slip on the wall
+    surface (start-up Poiseuille within 0.6 %, docs/validation.md). Writes the fields
+    ``shear_rate`` [1/s] and ``viscosity`` [Pa s] for output (and ``wall_distance`` [m] with
+    the mirror).
     """
 
+    params = {
+        "form": Param("divergence", "'divergence': (1/rho) div(2 eta D) from the velocity "
+                      "gradient (the paper's Eqs. 9-12); 'laplacian': Morris et al. 1997's "
+                      "pairwise (1/rho) div(eta grad v), eta_i + eta_j per pair", str,
+                      choices=("divergence", "laplacian")),
+        "wall_velocity": Param("zero", "with form = 'laplacian': the boundary particles' "
+                               "velocity in the viscous term: 'zero' their own (0 for fixed "
+                               "walls: no slip on the wall-particle line, half a dx behind "
+                               "the surface); 'mirror' Morris' -min(d_w/d_f, mirror_max) v_f "
+                               "(no slip on the wall surface; needs boundaries that give "
+                               "their wall distances, as the tank does)", str,
+                               choices=("zero", "mirror")),
+        "mirror_max": Param(1.5, "largest d_w/d_f of the mirror (Morris et al. 1997: 1.5), so "
+                                 "that a fluid particle very near the surface is not given an "
+                                 "unbounded wall velocity", gt=0.0),
+    }
     reads = ("position", "velocity", "density", "mass")
     writes = ("velocity", "shear_rate", "viscosity")
     declares = {"shear_rate": 1, "viscosity": 1}
@@ -66,6 +88,11 @@ class Viscosity(Operator):
         if ctx.rheology is None:
             raise CaseError(ctx.source, "rheology.law",
                             "the 'viscosity' step needs a [rheology] table with a law")
+        self.laplacian = params["form"] == "laplacian"
+        self.mirror = self.laplacian and params["wall_velocity"] == "mirror"
+        if params["wall_velocity"] == "mirror" and not self.laplacian:
+            raise CaseError(ctx.source, "steps.viscosity.wall_velocity",
+                            "value 'mirror' needs form = 'laplacian'")
 
     def setup(self, p):
         n, d = p.n, p.dim
@@ -73,6 +100,13 @@ class Viscosity(Operator):
         self.strain = np.zeros((n, d, d))
         self.tau = np.zeros((n, d, d))
         self.acc = np.zeros((n, d))
+        self.eta2 = 0.01 * self.ctx.h_m ** 2
+        if self.mirror:
+            missing = self.ctx.boundaries.wall_distance(p, p.declare("wall_distance", 1))
+            if missing:
+                raise CaseError(self.ctx.source, f"boundaries.{missing[0].name}",
+                                "gives no wall distances, which steps.viscosity.wall_velocity "
+                                "= 'mirror' needs")
 
     def _viscosity(self, p, pairs):
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
@@ -93,8 +127,16 @@ class Viscosity(Operator):
                              f"eta = {float(p['viscosity'][bad])!r} Pa s at shear rate "
                              f"{p['shear_rate'][bad]:.6g} 1/s (particle id {p.id[bad]}); a "
                              "viscosity must be finite and >= 0")
-        sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
-        sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
+        if self.laplacian:
+            if self.mirror:
+                self.ctx.boundaries.wall_distance(p, p["wall_distance"])
+            wd = p["wall_distance"] if self.mirror else p["viscosity"]
+            sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
+                                  self.eta2, wd, self.p["mirror_max"] if self.mirror else 0.0,
+                                  p.n_fluid, a, b, self.acc)
+        else:
+            sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
+            sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 

@@ -161,6 +161,20 @@ def _push_back(pos, vel, n_fluid, lo, hi, closed_top, gap):
     return total, deepest
 
 
+@njit(cache=True, parallel=True)
+def _wall_distance(pos, n_fluid, lo, hi, closed_top, out):
+    """Lower ``out[i]`` of each fluid particle to its distance from the nearest wall surface
+    of the box (no top without a lid; no side along an axis whose bounds are infinite)."""
+    dim = pos.shape[1]
+    for i in prange(n_fluid):
+        d = out[i]
+        for k in range(dim):
+            d = min(d, pos[i, k] - lo[k])
+            if k < dim - 1 or closed_top:
+                d = min(d, hi[k] - pos[i, k])
+        out[i] = d
+
+
 @njit(cache=True)
 def _count_outside(pos, n_fluid, lo, hi, closed_top):
     dim = pos.shape[1]
@@ -382,6 +396,15 @@ class Tank(Boundary):
     def diagnostics(self):
         return {"wall_corrections": self.corrections, "deepest_penetration_m": self.deepest_m,
                 "deepest_penetration_over_dx": self.deepest_m / self.ctx.dx_m}
+
+    def wall_distance(self, particles, out):
+        _wall_distance(particles.position, self.n_fluid, self._guard_lo, self._guard_hi,
+                       self.p["closed_top"], out)
+        pos = particles.position
+        for block in (self.walls, self.dummies):
+            behind = np.maximum(self._guard_lo - pos[block], pos[block] - self._guard_hi)
+            out[block] = np.max(behind, axis=1)
+        return True
 
     def state_dict(self):
         # the wall particles never move: only the safeguard's counters carry over

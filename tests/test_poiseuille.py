@@ -1,0 +1,67 @@
+"""Start-up plane Poiseuille flow against Morris, Fox & Zhu (1997)'s series solution
+(../shared/reference/README.md): the bundled cases/poiseuille.toml, plates L = 1 mm apart,
+20 particles across, periodic in x, F = 2e-4 m/s^2, nu = 1e-6 m^2/s."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sphframe
+
+NU, L, F = 1e-6, 1e-3, 2e-4
+U_MAX = F * L ** 2 / (8 * NU)
+TIMES = {0.0225: 0.1786, 0.045: 0.3388, 0.1125: 0.6600, 0.225: 0.8880}   # centreline u/u_max
+
+
+def series(y, t, terms=200):
+    u = F / (2 * NU) * y * (L - y)
+    for n in range(terms):
+        k = 2 * n + 1
+        u = u - (4 * F * L ** 2 / (NU * np.pi ** 3 * k ** 3) * np.sin(k * np.pi * y / L)
+                 * np.exp(-k ** 2 * np.pi ** 2 * NU * t / L ** 2))
+    return u
+
+
+class Probe:
+    """Centreline u/u_max at the reference times, and the profile at the end."""
+
+    def __init__(self):
+        self.centre = {}
+
+    @sphframe.hookimpl
+    def sphframe_step_end(self, sim):
+        for t in TIMES:
+            if abs(sim.t - t) < 1e-12:
+                p = sim.particles
+                y, u = p.position[: p.n_fluid, 1], p.velocity[: p.n_fluid, 0]
+                self.centre[t] = u[np.abs(y - L / 2) < 0.75 * sim.ctx.dx_m].mean() / U_MAX
+
+
+def _run(tmp_path, **overrides):
+    probe = Probe()
+    res = sphframe.run("poiseuille", plugins=[probe], out=str(tmp_path / "r"),
+                       output__writers=[], output__progress=False, **overrides)
+    p = res.particles
+    y, u = p.position[: p.n_fluid, 1], p.velocity[: p.n_fluid, 0]
+    exact = series(y, res.summary["t_end_s"])
+    l2 = np.sqrt(np.mean((u - exact) ** 2) / np.mean(exact ** 2))
+    return probe.centre, l2
+
+
+def test_start_up_matches_the_series_and_the_steady_parabola(tmp_path):
+    centre, l2 = _run(tmp_path)
+    assert set(centre) == set(TIMES)
+    for t, ref in TIMES.items():
+        # the series itself at the centreline, to the 4 digits the reference gives
+        assert series(np.array(L / 2), t) / U_MAX == pytest.approx(ref, abs=1e-4)
+        # measured within 0.4 % (21 December 2026); the issue asks for 3 %
+        assert centre[t] == pytest.approx(ref, rel=0.03), (t, centre[t])
+    assert l2 < 0.02, f"steady profile L2 error {l2:.4f} (measured 0.011)"
+
+
+def test_the_paper_viscous_term_misses_the_wall(tmp_path):
+    # the divergence form with walls at rest puts the no-slip on the wall-particle line, half
+    # a dx behind the surface, and more: the channel flows as if 10 % wider (+22 % at 1 s)
+    centre, l2 = _run(tmp_path, steps__viscosity={"form": "divergence"})
+    assert l2 > 0.1
