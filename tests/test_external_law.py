@@ -44,10 +44,13 @@ def test_the_installed_law_is_listed_and_runs_a_case(site, tmp_path):
     assert "casson: rheology law (rheology), from plugin 'casson'" in r.stdout
     assert "tau_y_Pa" in r.stdout and "mu_inf_Pa_s" in r.stdout
     out = tmp_path / "r"
-    r = _run(site, "run", "dam_break", "--dx", "0.05", "--tf", "0.05", "--out", str(out),
-             "--set", "rheology.law=casson", "--set", "rheology.tau_y_Pa=2.0",
-             "--set", "rheology.mu_inf_Pa_s=0.05", "--set", "output.progress=false",
-             cwd=tmp_path)
+    # the channel case with a Casson fluid whose yield stress is a fifth of the wall shear
+    # stress rho F L / 2 = 1e-4 Pa (dt below the explicit viscous limit at rest)
+    tau_y, mu_inf, m = 2e-5, 1e-3, 100.0
+    r = _run(site, "run", "poiseuille", "--tf", "0.02", "--dt", "5e-5", "--out", str(out),
+             "--set", "rheology.law=casson", "--set", f"rheology.tau_y_Pa={tau_y}",
+             "--set", f"rheology.mu_inf_Pa_s={mu_inf}", "--set", f"rheology.m_s={m}",
+             "--set", "output.progress=false", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed"
@@ -56,10 +59,12 @@ def test_the_installed_law_is_listed_and_runs_a_case(site, tmp_path):
     fluid = last.point_data["kind"] == 0
     g = last.point_data["shear_rate"][fluid]
     eta = last.point_data["viscosity"][fluid]
-    x = 100.0 * g
-    yield_part = np.where(x < 1e-8, 2.0 * 100.0, 2.0 * -np.expm1(-x) / np.where(g > 0, g, 1))
-    np.testing.assert_allclose(eta, (np.sqrt(yield_part) + np.sqrt(0.05)) ** 2, rtol=1e-6)
-    assert eta.max() > eta.min() > 0.05       # a yield-stress fluid: viscosity varies
+    x = m * g
+    yield_part = np.where(x < 1e-8, tau_y * m, tau_y * -np.expm1(-x) / np.where(g > 0, g, 1))
+    np.testing.assert_allclose(eta, (np.sqrt(yield_part) + np.sqrt(mu_inf)) ** 2, rtol=1e-6)
+    assert eta.max() > 1.2 * eta.min() > mu_inf    # sheared at the walls, near rest inside
+    u = last.point_data["velocity"][fluid, 0]
+    assert u.max() > 0 and np.all(u >= -1e-12)       # it flows, down the body force
 
 
 def test_the_plugin_guide_shows_the_package_verbatim():
