@@ -177,6 +177,31 @@ def _velocity_gradient_nd(pairs, mass, rho, v, i0, i1, out):
         _store_tensor(out, i, dim, g00, g01, g02, g10, g11, g12, g20, g21, g22)
 
 
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def velocity_gradient_mirrored(pairs, mass, rho, v, wall_distance, mirror_max, n_fluid, i0, i1,
+                               out):
+    """:func:`velocity_gradient` with Morris' no-slip velocities on the boundary particles
+    (index >= ``n_fluid``): ``v_j = -min(d_j / d_i, mirror_max) v_i`` from ``wall_distance``
+    d [m] (see :func:`viscous_laplacian`), so that the shear rate next to a wall is the one
+    of a velocity vanishing on the wall surface [1/s]; ``out`` (n, dim, dim)."""
+    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
+                                    pairs.w0)
+    dim = rij.shape[2]
+    for i in prange(i0, i1):
+        for a in range(dim):
+            for b in range(dim):
+                out[i, a, b] = 0.0
+        di = max(wall_distance[i], 1e-300)
+        for n in range(count[i]):
+            j = index[i, n]
+            f = mass[j] / rho[j] * fk[i, n]
+            s = -1.0 - min(wall_distance[j] / di, mirror_max) if j >= n_fluid else 0.0
+            for a in range(dim):
+                dv = s * v[i, a] if j >= n_fluid else v[j, a] - v[i, a]
+                for b in range(dim):
+                    out[i, a, b] += f * dv * rij[i, n, b]
+
+
 def velocity_gradient(pairs, mass, rho, v, i0, i1, out):
     """``(grad v)_i[a, b] = d v_a / d x_b = sum_j (m_j/rho_j) (v_j - v_i)_a (grad_i W_ij)_b``
     (the velocity gradient of Eq. 9) [1/s]; ``out`` has shape (n, dim, dim).
@@ -366,9 +391,11 @@ def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max,
             j = index[i, n]
             r0, r1, r2 = _sep(rij, i, n, dim)
             rr = r0 * r0 + r1 * r1 + r2 * r2
-            c = (mass[j] * (eta[i] + eta[j]) * rr * fk[i, n]
+            mirrored = j >= n_fluid and mirror_max > 0.0
+            # a mirrored wall particle stands for the fluid's mirror image: its viscosity too
+            c = (mass[j] * (eta[i] + (eta[i] if mirrored else eta[j])) * rr * fk[i, n]
                  / (rho[i] * rho[j] * (rr + eta2)))
-            if j >= n_fluid and mirror_max > 0.0:
+            if mirrored:
                 s = 1.0 + min(wall_distance[j] / max(di, 1e-300), mirror_max)
                 a0 += c * s * v[i, 0]
                 a1 += c * s * v[i, 1] if dim > 1 else 0.0

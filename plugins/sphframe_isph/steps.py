@@ -58,7 +58,8 @@ class Viscosity(Operator):
     walls. ``form = "laplacian"``: Morris et al. (1997)'s pairwise (1/rho) div(eta grad v) with
     eta_i + eta_j, and with ``wall_velocity = "mirror"`` Morris' no-slip velocities on the
     boundary particles, -min(d_w/d_f, mirror_max) v_f, which put the no-slip on the wall
-    surface (start-up Poiseuille within 0.6 %, docs/validation.md). Writes the fields
+    surface, in the viscous term and in the shear rate (start-up Poiseuille within 0.4 %,
+    power-law channels within 1.4 %, docs/validation.md). Writes the fields
     ``shear_rate`` [1/s] and ``viscosity`` [Pa s] for output (and ``wall_distance`` [m] with
     the mirror).
     """
@@ -111,6 +112,11 @@ class Viscosity(Operator):
     def _viscosity(self, p, pairs):
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
         sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
+        if self.mirror:   # the fluid's, with the no-slip on the wall surface
+            self.ctx.boundaries.wall_distance(p, p["wall_distance"])
+            sph.velocity_gradient_mirrored(pairs, p.mass, p.density, p.velocity,
+                                           p["wall_distance"], self.p["mirror_max"],
+                                           p.n_fluid, 0, p.n_fluid, self.grad)
         sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
 
@@ -128,8 +134,6 @@ class Viscosity(Operator):
                              f"{p['shear_rate'][bad]:.6g} 1/s (particle id {p.id[bad]}); a "
                              "viscosity must be finite and >= 0")
         if self.laplacian:
-            if self.mirror:
-                self.ctx.boundaries.wall_distance(p, p["wall_distance"])
             wd = p["wall_distance"] if self.mirror else p["viscosity"]
             sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
                                   self.eta2, wd, self.p["mirror_max"] if self.mirror else 0.0,
