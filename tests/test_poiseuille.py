@@ -9,6 +9,9 @@ import pytest
 
 import sphframe
 
+
+pytestmark = pytest.mark.validation  # against a named reference
+
 NU, L, F = 1e-6, 1e-3, 2e-4
 U_MAX = F * L ** 2 / (8 * NU)
 TIMES = {0.0225: 0.1786, 0.045: 0.3388, 0.1125: 0.6600, 0.225: 0.8880}   # centreline u/u_max

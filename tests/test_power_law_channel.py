@@ -8,6 +8,9 @@ import pytest
 
 import sphframe
 
+
+pytestmark = pytest.mark.validation  # against a named reference
+
 RHO, F, L = 1000.0, 2e-4, 1e-3
 
 
