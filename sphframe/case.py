@@ -389,15 +389,18 @@ def _check_blocks_fit(case, src):
                     f"axis {k} holds {side / dx:.4g} particles, not a whole number{hint}")
 
 
+def periodic_bounds(case) -> list:
+    """Per axis of a resolved case, the period's ``[lo, hi]`` [m], or None where the axis is
+    not periodic (``[periodic] x_m``, ``y_m``)."""
+    per = case.get("periodic", {})
+    keys = ("x_m", "y_m")
+    return [(list(per.get(keys[k]) or []) or None) if k < len(keys) else None
+            for k in range(case["particles"]["dim"])]
+
+
 def periods(case) -> list[float]:
     """The period along each axis [m] (0: not periodic) of a resolved case."""
-    per = case.get("periodic", {})
-    out = [0.0] * case["particles"]["dim"]
-    for k, key in enumerate(("x_m", "y_m")):
-        bounds = per.get(key) or []
-        if k < len(out) and len(bounds) == 2:
-            out[k] = bounds[1] - bounds[0]
-    return out
+    return [b[1] - b[0] if b else 0.0 for b in periodic_bounds(case)]
 
 
 def _check_periodic(case, src):

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from . import checkpoint, geometry
-from .case import periods, to_toml
+from .case import periodic_bounds, periods, to_toml
 from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
 from .fileio import write_text
 from .interfaces import BoundarySet, Context
@@ -138,13 +138,12 @@ class Simulation:
         margin = case["run"]["domain_margin_m"]
         grid_lo = np.where(np.isfinite(lo), lo, p.position.min(axis=0) - margin)
         grid_hi = np.where(np.isfinite(hi), hi, p.position.max(axis=0) + margin)
-        period = np.asarray(periods(case))
-        for k, key in enumerate(("x_m", "y_m")[: dim - 1]):
-            if period[k] > 0:   # the grid is the period; particles wrap, never escape
-                grid_lo[k], grid_hi[k] = case["periodic"][key]
+        for k, bounds in enumerate(periodic_bounds(case)):
+            if bounds:   # the grid is the period; particles wrap, never escape
+                grid_lo[k], grid_hi[k] = bounds
                 self.domain[0][k], self.domain[1][k] = -np.inf, np.inf
         self.nbrs = NeighbourList(dim, p.n, kernel.support + self.skin, grid_lo, grid_hi,
-                                  kernel=kernel, period=period)
+                                  kernel=kernel, period=self.ctx.period_m)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
         self._scratch = {}
@@ -297,6 +296,7 @@ class Simulation:
             op.name = name
             op.moves = "position" in cls.writes  # its pair geometry must then be recomputed
             op.changes_density = "density" in cls.writes  # quantities derived from it too
+            op.label = f"step '{name}'"     # for messages; made once, not every step
             ops.append(op)
         for op in ops:
             self._load(f"step '{op.name}' (setup)", op.setup, p)
@@ -326,7 +326,7 @@ class Simulation:
                       ("force", tc["force"] * math.sqrt(h / amax) if amax > 0 else math.inf),
                       ("growth", tc["growth"] * st.dt_s if st.step else tc["dt_s"])]
             for op in self.ops:
-                self._where = f"step '{op.name}' (max_dt)"
+                self._where = op.label
                 limits.append((op.name, op.max_dt(st.particles)))
             limit, dt = min(limits, key=lambda kv: kv[1])
             if not dt >= tc["dt_min_s"]:
@@ -368,7 +368,7 @@ class Simulation:
         self.ctx.t_s = st.t_s
         self.nbrs.moved()  # the boundaries may have moved particles at the end of the last step
         for op in self.ops:
-            self._where = f"step '{op.name}'"
+            self._where = op.label
             p = op(p, self.nbrs, dt)
             if op.moves:
                 self.nbrs.moved()

@@ -111,12 +111,15 @@ class Viscosity(Operator):
 
     def _viscosity(self, p, pairs):
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
-        sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
-        if self.mirror:   # the fluid's, with the no-slip on the wall surface
+        nf = p.n_fluid
+        if self.mirror:   # the fluid's with the no-slip on the wall surface, the walls' plain
             self.ctx.boundaries.wall_distance(p, p["wall_distance"])
             sph.velocity_gradient_mirrored(pairs, p.mass, p.density, p.velocity,
-                                           p["wall_distance"], self.p["mirror_max"],
-                                           p.n_fluid, 0, p.n_fluid, self.grad)
+                                           p["wall_distance"], self.p["mirror_max"], nf, 0,
+                                           nf, self.grad)
+            sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, nf, p.n, self.grad)
+        else:
+            sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
         sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
 
@@ -134,6 +137,7 @@ class Viscosity(Operator):
                              f"{p['shear_rate'][bad]:.6g} 1/s (particle id {p.id[bad]}); a "
                              "viscosity must be finite and >= 0")
         if self.laplacian:
+            # without the mirror the kernel reads no distances: any (n,) array will do
             wd = p["wall_distance"] if self.mirror else p["viscosity"]
             sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
                                   self.eta2, wd, self.p["mirror_max"] if self.mirror else 0.0,

@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 
 from sphframe import DUMMY, WALL, Boundary, CaseError, Param, PressureMap
 from sphframe import operators as sph
+from sphframe.case import periodic_bounds
 
 
 @njit(cache=True, parallel=True)
@@ -241,7 +242,7 @@ class Tank(Boundary):
         period = ctx.period_m if ctx.period_m is not None else np.zeros(ctx.dim)
         self.periodic = np.asarray(period) > 0
         for k in np.flatnonzero(self.periodic):
-            bounds = ctx.case["periodic"][("x_m", "y_m")[k]]
+            bounds = periodic_bounds(ctx.case)[k]
             if abs(self.lo[k] - bounds[0]) > 1e-9 or abs(self.hi[k] - bounds[1]) > 1e-9:
                 raise CaseError(src, f"{key}.size_m", f"the tank spans {self.lo[k]:g} .. "
                                 f"{self.hi[k]:g} m along periodic axis {k}; it must span the "
@@ -256,6 +257,7 @@ class Tank(Boundary):
                             f" needs >= {need}")
         self._points = None
         self._own = None
+        self._depth = None
         self._map_w = None
         self.corrections = 0
         self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
@@ -400,10 +402,11 @@ class Tank(Boundary):
     def wall_distance(self, particles, out):
         _wall_distance(particles.position, self.n_fluid, self._guard_lo, self._guard_hi,
                        self.p["closed_top"], out)
-        pos = particles.position
-        for block in (self.walls, self.dummies):
-            behind = np.maximum(self._guard_lo - pos[block], pos[block] - self._guard_hi)
-            out[block] = np.max(behind, axis=1)
+        if self._depth is None:   # the tank's particles never move: their depth once
+            self._mine = np.concatenate([self.walls, self.dummies])
+            pos = particles.position[self._mine]
+            self._depth = np.max(np.maximum(self._guard_lo - pos, pos - self._guard_hi), axis=1)
+        out[self._mine] = self._depth
         return True
 
     def state_dict(self):
