@@ -60,7 +60,7 @@ def _health(pos, vel, vel_n, rho, n_fluid, lo, hi, dt):
             a2 += dv * dv
             if not (pos[i, k] >= lo[k] and pos[i, k] <= hi[k]):
                 out = 1
-        if not (v2 == v2) or not (rho[i] == rho[i]):
+        if not (v2 < math.inf) or not (abs(rho[i]) < math.inf):   # NaN or infinite
             bad += 1
         outside += out
         vmax = max(vmax, v2)
@@ -392,7 +392,7 @@ class Simulation:
         st.stats = {"vmax": vmax, "rho_min": rmin, "rho_max": rmax,
                     "amax": amax if st.step else 0.0}
         if bad:
-            return f"{bad} fluid particles have NaN velocity or density"
+            return f"{bad} fluid particles have a NaN or infinite velocity or density"
         if outside:
             return f"{outside} fluid particles left the domain {self.domain[0].tolist()} .. {self.domain[1].tolist()}"
         return None
@@ -476,6 +476,7 @@ class Simulation:
                         rec.frame(label="last_good")
                         break
                     self._hook("sphframe_step_end", sim=self)
+                    self._where = "recorder (run.log, frames)"
                     wrote = rec.step_done(time.perf_counter() - ts)
                     if stop.signal is not None:
                         if not wrote:

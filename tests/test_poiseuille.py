@@ -49,11 +49,13 @@ def _run(tmp_path, **overrides):
     y, u = p.position[: p.n_fluid, 1], p.velocity[: p.n_fluid, 0]
     exact = series(y, res.summary["t_end_s"])
     l2 = np.sqrt(np.mean((u - exact) ** 2) / np.mean(exact ** 2))
-    return probe.centre, l2
+    return probe.centre, l2, res.summary
 
 
 def test_start_up_matches_the_series_and_the_steady_parabola(tmp_path):
-    centre, l2 = _run(tmp_path)
+    centre, l2, summary = _run(tmp_path)
+    # 2.25e-4 s is under the explicit viscous limit (5.3e-4 s): 'auto' stays explicit
+    assert summary["solver"]["viscosity.iterations"]["max"] == 0
     assert set(centre) == set(TIMES)
     for t, ref in TIMES.items():
         # the series itself at the centreline, to the 4 digits the reference gives
@@ -66,5 +68,25 @@ def test_start_up_matches_the_series_and_the_steady_parabola(tmp_path):
 def test_the_paper_viscous_term_misses_the_wall(tmp_path):
     # the divergence form with walls at rest puts the no-slip on the wall-particle line, half
     # a dx behind the surface, and more: the channel flows as if 10 % wider (+22 % at 1 s)
-    centre, l2 = _run(tmp_path, steps__viscosity={"form": "divergence"})
+    centre, l2, _ = _run(tmp_path, steps__viscosity={"form": "divergence"})
     assert l2 > 0.1
+
+
+def test_ten_times_the_explicit_limit_goes_implicit_and_stays_accurate(tmp_path):
+    # dt = 2.25e-3 s, 4.2 times the explicit viscous limit: 'auto' takes the backward-Euler
+    # step, whose start-up lags by at most 1 % (21 December 2026) and whose steady state is
+    # the explicit one's
+    centre, l2, summary = _run(tmp_path, time__dt_s=2.25e-3)
+    assert summary["solver"]["viscosity.iterations"]["mean"] > 0
+    for t, ref in TIMES.items():
+        assert centre[t] == pytest.approx(ref, rel=0.03), (t, centre[t])
+    assert l2 < 0.02, f"steady profile L2 error {l2:.4f} (measured 0.011)"
+
+
+def test_explicit_integration_beyond_its_limit_blows_up(tmp_path):
+    # the same step, forced explicit: forward Euler at 4.2 times its limit is unstable, the
+    # reason the implicit step exists
+    with pytest.raises(sphframe.RunAborted):
+        _run(tmp_path, time__dt_s=2.25e-3,
+             steps__viscosity={"form": "laplacian", "wall_velocity": "mirror",
+                               "integration": "explicit"})

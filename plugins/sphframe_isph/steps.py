@@ -16,6 +16,7 @@ from sphframe import FLUID, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
+from .viscous_implicit import BackwardEulerViscosity
 
 
 def _fluid(p):
@@ -49,6 +50,14 @@ def _first_invalid(eta):
     return -1
 
 
+@njit(cache=True)
+def _forcing(g, pressure_acceleration, with_pressure, n, out):
+    """out_i = g - a_p,i (a_p only ``with_pressure``) [m/s^2]."""
+    for i in range(n):
+        for k in range(out.shape[1]):
+            out[i, k] = g[k] - (pressure_acceleration[i, k] if with_pressure else 0.0)
+
+
 class Viscosity(Operator):
     """Eqs. 9-12: v** = v* + dt (1/rho) div tau with tau = 2 eta(gamma_dot) D.
 
@@ -61,7 +70,14 @@ class Viscosity(Operator):
     surface, in the viscous term and in the shear rate (start-up Poiseuille within 0.4 %,
     power-law channels within 1.4 %, docs/validation.md). Writes the fields
     ``shear_rate`` [1/s] and ``viscosity`` [Pa s] for output (and ``wall_distance`` [m] with
-    the mirror).
+    the mirror). With the laplacian form, eta is the viscosity of v^n, the velocity at the
+    start of the time step.
+
+    The explicit step is stable for dt <= C_visc h^2 rho0 / eta_max (``time.viscous``). With
+    the laplacian form, ``integration = "implicit"`` takes the viscous term backward in time
+    instead (viscous_implicit.py: no step limit, eta lagged at v*), and ``"auto"`` does so
+    on the steps whose dt exceeds the explicit limit of that step's largest viscosity: a
+    yield-stress fluid then runs at the CFL step.
     """
 
     params = {
@@ -79,8 +95,33 @@ class Viscosity(Operator):
         "mirror_max": Param(1.5, "largest d_w/d_f of the mirror (Morris et al. 1997: 1.5), so "
                                  "that a fluid particle very near the surface is not given an "
                                  "unbounded wall velocity", gt=0.0),
+        "pair_viscosity": Param("arithmetic", "with form = 'laplacian': the pair's viscosity, "
+                                "twice a mean of the two particles': 'arithmetic' (Morris et "
+                                "al. 1997) or 'logarithmic' (exact for a viscosity varying "
+                                "exponentially between them: for yield-stress fluids, whose "
+                                "viscosity drops by orders of magnitude at a plug edge)", str,
+                                choices=("arithmetic", "logarithmic")),
+        "integration": Param("auto", "time integration of the viscous term: 'explicit' "
+                             "(forward Euler, dt limited by time.viscous), 'implicit' "
+                             "(backward Euler, no limit; needs form = 'laplacian') or 'auto' "
+                             "(implicit on the steps where dt exceeds the explicit limit, with "
+                             "form = 'laplacian'; explicit with form = 'divergence')", str,
+                             choices=("auto", "explicit", "implicit")),
+        "implicit_predictor": Param("forces", "implicit: the velocity the backward-Euler step "
+                                    "acts on: 'forces' the velocity predicted with this step's "
+                                    "body force (when body_force comes later in scheme.steps) "
+                                    "and the last step's pressure acceleration (when the "
+                                    "scheme fills one), returning the viscous increment alone, "
+                                    "so that viscosity balances the forces of its own step "
+                                    "(steady flows exact at any dt, a yield-stress fluid at "
+                                    "rest holds its shape); 'none' the velocity it receives",
+                                    str, choices=("forces", "none")),
+        "rtol": Param(1e-8, "implicit: relative residual of the linear solve per velocity "
+                            "component", gt=0.0, le=0.1),
+        "max_iterations": Param(1000, "implicit: iterations of the linear solve per velocity "
+                                      "component before the step fails", int, ge=1),
     }
-    reads = ("position", "velocity", "density", "mass")
+    reads = ("position", "velocity", "velocity_n", "density", "mass")
     writes = ("velocity", "shear_rate", "viscosity")
     declares = {"shear_rate": 1, "viscosity": 1}
 
@@ -94,6 +135,19 @@ class Viscosity(Operator):
         if params["wall_velocity"] == "mirror" and not self.laplacian:
             raise CaseError(ctx.source, "steps.viscosity.wall_velocity",
                             "value 'mirror' needs form = 'laplacian'")
+        if params["pair_viscosity"] == "logarithmic" and not self.laplacian:
+            raise CaseError(ctx.source, "steps.viscosity.pair_viscosity",
+                            "value 'logarithmic' needs form = 'laplacian'")
+        if params["integration"] == "implicit" and not self.laplacian:
+            raise CaseError(ctx.source, "steps.viscosity.integration",
+                            "value 'implicit' needs form = 'laplacian' (the backward-Euler "
+                            "step solves Morris' pairwise viscous term)")
+        # may this step go implicit? ('auto' decides per step, in __call__)
+        self.can_be_implicit = self.laplacian and params["integration"] != "explicit"
+        self.implicit = None
+        self._last = (0, 0.0)
+        if self.can_be_implicit:
+            self.report_keys = ("iterations", "residual")
 
     def setup(self, p):
         n, d = p.n, p.dim
@@ -108,18 +162,30 @@ class Viscosity(Operator):
                 raise CaseError(self.ctx.source, f"boundaries.{missing[0].name}",
                                 "gives no wall distances, which steps.viscosity.wall_velocity "
                                 "= 'mirror' needs")
+        if self.can_be_implicit:
+            self.implicit = BackwardEulerViscosity(p.n_fluid, d)
+            self.forcing = np.zeros((p.n_fluid, d))
+            self._no_gravity = np.zeros(d)
+            steps = list(self.ctx.case["scheme"]["steps"])
+            predict = self.p["implicit_predictor"] == "forces"
+            # the accelerations still to come in this time step, which the viscous stress
+            # must balance in it: a body force that runs later, the pressure (as last step's)
+            self.gravity_later = (predict and "body_force" in steps
+                                  and steps.index("body_force") > steps.index(self.name))
+            self.pressure_lag = predict and "pressure_acceleration" in p
 
-    def _viscosity(self, p, pairs):
+    def _viscosity(self, p, pairs, v=None):
         # grad v, D and the shear rate on every particle: walls and dummies carry stress too
         nf = p.n_fluid
+        v = p.velocity if v is None else v
         if self.mirror:   # the fluid's with the no-slip on the wall surface, the walls' plain
             self.ctx.boundaries.wall_distance(p, p["wall_distance"])
-            sph.velocity_gradient_mirrored(pairs, p.mass, p.density, p.velocity,
+            sph.velocity_gradient_mirrored(pairs, p.mass, p.density, v,
                                            p["wall_distance"], self.p["mirror_max"], nf, 0,
                                            nf, self.grad)
-            sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, nf, p.n, self.grad)
+            sph.velocity_gradient(pairs, p.mass, p.density, v, nf, p.n, self.grad)
         else:
-            sph.velocity_gradient(pairs, p.mass, p.density, p.velocity, 0, p.n, self.grad)
+            sph.velocity_gradient(pairs, p.mass, p.density, v, 0, p.n, self.grad)
         sph.strain_rate(self.grad, 0, p.n, self.strain, p["shear_rate"])
         self.ctx.rheology.viscosity(p["shear_rate"], p["viscosity"])
 
@@ -129,34 +195,71 @@ class Viscosity(Operator):
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
         pairs = nbrs.pairs(p.position)  # at r^n
-        self._viscosity(p, pairs)
+        # the laplacian form needs no gradient of the velocity it acts on, so eta is that of
+        # v^n whatever ran before: after the body force, v* = v^n + F dt would show the
+        # mirrored walls a shear of F dt that is not in the flow (a Bingham channel's plug
+        # 4 % slow at dt = 2e-3 s and 15 % at 5e-4 s, where eta(v^n) gives the same profile
+        # at both)
+        self._viscosity(p, pairs, p.velocity_n if self.laplacian else None)
         bad = _first_invalid(p["viscosity"])
         if bad >= 0:
             raise StepFailed(f"rheology law '{self.ctx.case['rheology']['law']}' returned "
                              f"eta = {float(p['viscosity'][bad])!r} Pa s at shear rate "
                              f"{p['shear_rate'][bad]:.6g} 1/s (particle id {p.id[bad]}); a "
                              "viscosity must be finite and >= 0")
+        # without the mirror the kernels read no distances: any (n,) array will do
+        wd = p["wall_distance"] if self.mirror else p["viscosity"]
+        mirror_max = self.p["mirror_max"] if self.mirror else 0.0
+        log_mean = self.p["pair_viscosity"] == "logarithmic"
+        if self._goes_implicit(p, dt):
+            g = self.ctx.gravity_m_s2 if self.gravity_later else self._no_gravity
+            _forcing(g, p["pressure_acceleration"] if self.pressure_lag else self.forcing,
+                     self.pressure_lag, p.n_fluid, self.forcing)
+            it, res = self.implicit(pairs, p.mass, p.density, p.velocity, self.forcing,
+                                    p["viscosity"],
+                                    self.eta2, wd, mirror_max, log_mean, dt, self.p["rtol"],
+                                    self.p["max_iterations"])
+            self._last = (it, res)
+            if not res <= self.p["rtol"]:
+                raise StepFailed(f"the implicit viscous step did not converge: relative "
+                                 f"residual {res:.3e} after {it} iterations (rtol "
+                                 f"{self.p['rtol']:g}, max_iterations "
+                                 f"{self.p['max_iterations']})")
+            return p
+        self._last = (0, 0.0)
         if self.laplacian:
-            # without the mirror the kernel reads no distances: any (n,) array will do
-            wd = p["wall_distance"] if self.mirror else p["viscosity"]
             sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
-                                  self.eta2, wd, self.p["mirror_max"] if self.mirror else 0.0,
-                                  p.n_fluid, a, b, self.acc)
+                                  self.eta2, wd, mirror_max, log_mean, p.n_fluid, a, b,
+                                  self.acc)
         else:
             sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
             sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
         sph.axpy(p.velocity, dt, self.acc, a, b)
         return p
 
+    def _explicit_limit(self, eta_max):
+        nu = eta_max / self.ctx.rho0_kg_m3
+        return self.ctx.case["time"]["viscous"] * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+
+    def _goes_implicit(self, p, dt):
+        if not self.can_be_implicit:
+            return False
+        if self.p["integration"] == "implicit":
+            return True
+        return dt > self._explicit_limit(float(p["viscosity"][:p.n_fluid].max(initial=0.0)))
+
+    def report(self):
+        return self._last[:len(self.report_keys)]
+
     def max_dt(self, p):
+        if self.can_be_implicit:   # backward Euler is stable at any step
+            return math.inf
         # the law's bound, or where it has none (shear-thickening) the largest viscosity of
         # the last step, as the CFL limit takes the last step's largest speed
         eta = self.ctx.rheology.max_viscosity()
         if not math.isfinite(eta):
             eta = float(p["viscosity"].max())
-        nu = eta / self.ctx.rho0_kg_m3
-        c = self.ctx.case["time"]["viscous"]
-        return c * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+        return self._explicit_limit(eta)
 
 
 class MoveIntermediate(Operator):
