@@ -2,7 +2,7 @@
 against the explicit one, and the final shape against the plastic solution. Never part of
 the tests (tests/test_bingham.py asserts the run-out and the stop).
 
-    python bench/bingham_slump.py [--explicit-steps 200]
+    python bench/bingham_slump.py [--explicit-steps 1000]
 
 Runs the case as shipped (implicit viscosity, adaptive dt at the CFL/force limits) to its end,
 then the same case with ``steps.viscosity.integration = "explicit"``, whose adaptive step is
@@ -32,6 +32,15 @@ ROOT = Path(__file__).resolve().parents[1]
 G = 9.81
 
 
+def cpu_times():
+    """(total, steal) jiffies of the machine (Linux /proc/stat), for the steal a run saw."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    except OSError:
+        return None
+    return sum(fields), fields[7] if len(fields) > 7 else 0
+
+
 class Record:
     def __init__(self):
         self.t, self.front, self.initial = [], [], None
@@ -54,8 +63,9 @@ def surface(pos, dx):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--explicit-steps", type=int, default=200)
+    ap.add_argument("--explicit-steps", type=int, default=1000)
     args = ap.parse_args()
+    cpu0 = cpu_times()
     with tempfile.TemporaryDirectory() as tmp:
         rec = Record()
         t0 = time.perf_counter()
@@ -76,6 +86,8 @@ def main() -> None:
                           steps__viscosity={**case["steps"]["viscosity"],
                                             "integration": "explicit"})
         explicit_wall = time.perf_counter() - t0
+    cpu1 = cpu_times()
+    steal = (100.0 * (cpu1[1] - cpu0[1]) / max(cpu1[0] - cpu0[0], 1)) if cpu0 and cpu1 else None
     es = ex.summary
     ms_per_step = 1e3 * es["stepping_s"] / es["steps"]
     explicit_steps_to_end = case["time"]["end_s"] / es["dt_s"]
@@ -91,7 +103,7 @@ def main() -> None:
     last = t >= t[-1] - 0.5
     speed = (fr[last][-1] - fr[last][0]) / (t[last][-1] - t[last][0])
     out = {
-        "threads": os.environ.get("NUMBA_NUM_THREADS", "all"),
+        "threads": os.environ.get("NUMBA_NUM_THREADS", "all"), "cpu_steal_percent": steal,
         "fluid_particles": s["fluid_particles"], "dx_m": s["dx_m"], "end_s": s["t_end_s"],
         "implicit": {"wall_s": implicit_wall, "stepping_s": s["stepping_s"], "steps": s["steps"],
                      "mean_dt_s": s["t_end_s"] / s["steps"], "ms_per_step": 1e3 * s["stepping_s"] / s["steps"],

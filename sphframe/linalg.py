@@ -461,3 +461,57 @@ class BiCGStabSolver:
         return _bicgstab(A.indptr, A.indices, A.values, b, x, mask, float(rtol), int(max_iter),
                          self.part, self.dinv, self.r, self.rhat, self.p, self.ph, self.v,
                          self.s, self.sh, self.t)
+
+
+@njit(cache=True)
+def _pcg_csr(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r, z, p, q):
+    _csr_diagonal(indptr, indices, values, mask, dinv)
+    _freeze(x, mask)
+    _freeze(b, mask)
+    bnorm = math.sqrt(_dot(b, b, part))
+    if bnorm == 0.0:
+        for i in range(x.shape[0]):
+            x[i] = 0.0
+        return 0, 0.0
+    _csr_matvec(indptr, indices, values, mask, x, q)
+    _combine(r, 1.0, b, -1.0, q)
+    res = math.sqrt(_dot(r, r, part)) / bnorm
+    if res <= rtol:
+        return 0, res
+    _scale(dinv, r, z)
+    rz = _dot(r, z, part)
+    for i in range(p.shape[0]):
+        p[i] = z[i]
+    it = 0
+    while it < max_iter:
+        it += 1
+        _csr_matvec(indptr, indices, values, mask, p, q)
+        pq = _dot(p, q, part)
+        if not pq > 0.0:   # not positive definite on this direction: report the residual
+            break
+        rr, rz_new = _step(x, r, p, q, dinv, z, rz / pq, part)
+        res = math.sqrt(rr) / bnorm
+        if res <= rtol:
+            break
+        _direction(p, z, rz_new / rz)
+        rz = rz_new
+    return it, res
+
+
+class CGSolver:
+    """Jacobi-preconditioned conjugate gradients for a square, symmetric positive-definite
+    scalar :class:`BlockRows` system ``A x = b`` on ``n`` unknowns (one matrix product an
+    iteration, half BiCGSTAB's), with work arrays reused from solve to solve. Every dot
+    product is summed per fixed chunk, so the result does not depend on the thread count."""
+
+    def __init__(self, n: int):
+        self.part = np.zeros((CHUNKS, 2))
+        self.dinv, self.r, self.z, self.p, self.q = (np.zeros(n) for _ in range(5))
+
+    def solve(self, A: BlockRows, b, x, mask, rtol: float, max_iter: int):
+        """Solve ``A x = b`` in place from ``x`` (a warm start); ``mask`` and the stopping
+        rule as :meth:`BiCGStabSolver.solve`. Returns ``(iterations, relative residual)``."""
+        if A.values.shape[1] != 1:
+            raise ValueError("CGSolver needs a scalar BlockRows (dim = 1)")
+        return _pcg_csr(A.indptr, A.indices, A.values, b, x, mask, float(rtol), int(max_iter),
+                        self.part, self.dinv, self.r, self.z, self.p, self.q)

@@ -169,3 +169,29 @@ def test_bicgstab_solves_a_nonsymmetric_system_with_frozen_unknowns():
     assert res <= 1e-12 and 0 < it < 200
     assert np.allclose(x[keep], ref, rtol=1e-9, atol=1e-11)
     assert np.all(x[frozen] == 0.0)
+
+
+def test_cg_solver_matches_a_direct_solve_and_freezes_masked_unknowns():
+    from sphframe.linalg import BlockRows, CGSolver
+    rng = np.random.default_rng(3)
+    n = 60
+    dense = rng.normal(0.0, 1.0, (n, n)) * (rng.uniform(size=(n, n)) < 0.1)
+    dense = dense @ dense.T + n * np.eye(n)          # symmetric positive definite
+    A = BlockRows(n, n, 1, n * n)
+    rows, cols = np.nonzero(dense)
+    A.indptr[1:] = np.cumsum(np.bincount(rows, minlength=n))
+    A.indices[: len(rows)] = cols
+    A.values[: len(rows), 0] = dense[rows, cols]
+    b = rng.normal(0.0, 1.0, n)
+    x = np.zeros(n)
+    mask = np.ones(n, dtype=np.int8)
+    it, res = CGSolver(n).solve(A, b.copy(), x, mask, 1e-12, 500)
+    assert res <= 1e-12 and 0 < it < n
+    np.testing.assert_allclose(x, np.linalg.solve(dense, b), rtol=0, atol=1e-10)
+    mask[:5] = 0                                       # fixed at zero: their rows drop out
+    keep = np.arange(5, n)
+    x = np.ones(n)
+    CGSolver(n).solve(A, b.copy(), x, mask, 1e-12, 500)
+    assert np.all(x[:5] == 0.0)
+    np.testing.assert_allclose(x[keep], np.linalg.solve(dense[np.ix_(keep, keep)], b[keep]),
+                               rtol=0, atol=1e-10)

@@ -87,8 +87,9 @@ def test_small_steps_reduce_to_the_explicit_step(cloud):
 @pytest.mark.parametrize("mirror_max", [0.0, 1.5], ids=["walls-own-velocity", "mirror"])
 @pytest.mark.parametrize("logarithmic", [False, True], ids=["arithmetic", "logarithmic"])
 def test_the_matrix_is_the_explicit_operator(cloud, mirror_max, logarithmic):
-    # A x - b = -dt (L x) for the explicit kernel's L, boundary particles included: the last
-    # 80 particles act as walls (their own velocities, or Morris' mirror with distances)
+    # A x - b = -m dt (L x) for the explicit kernel's L (rows scaled by the masses, which
+    # makes A symmetric), boundary particles included: the last 80 particles act as walls
+    # (their own velocities, or Morris' mirror with distances)
     s = cloud
     nf = s.n - 80
     x = s.rng.normal(0.0, 1.0, (s.n, 2))
@@ -101,8 +102,10 @@ def test_the_matrix_is_the_explicit_operator(cloud, mirror_max, logarithmic):
     acc = np.zeros((s.n, 2))
     op.viscous_laplacian(s.pairs, s.mass, s.rho, x, s.eta, EPS2, wd, mirror_max, logarithmic,
                          nf, 0, nf, acc)
-    lhs = M @ x[:nf] - step.rhs
+    lhs = (M @ x[:nf] - step.rhs) / s.mass[:nf, None]
     assert np.abs(lhs + dt * acc[:nf]).max() < 1e-9 * dt * np.abs(acc[:nf]).max()
+    asym = abs(M - M.T).max()
+    assert asym < 1e-12 * abs(M).max(), asym
 
 
 def test_the_increment_balances_the_predicted_forces(cloud):

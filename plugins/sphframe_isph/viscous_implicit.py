@@ -16,8 +16,9 @@ semi-definite (each pair exchanges momentum down its velocity difference), so I 
 diagonally dominant with a diagonal >= 1 for any dt, and its steady state is the one of the
 explicit step exactly. The system is assembled once a step (a row per fluid particle: itself
 and its fluid neighbours; fixed boundary particles move to the diagonal or the right-hand side)
-and solved per velocity component by the compiled BiCGSTAB of :mod:`sphframe.linalg`,
-warm-started from v*.
+and solved per velocity component by the compiled conjugate gradients of :mod:`sphframe.linalg`,
+warm-started from v~. Each row is scaled by its particle's mass: m_i c_ij is symmetric in i and
+j (pairs exchange momentum equally), so the scaled matrix is symmetric positive definite.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from sphframe.linalg import BiCGStabSolver, BlockRows
+from sphframe.linalg import BlockRows, CGSolver
 from sphframe.operators import FASTMATH, pair_separation, pair_viscosity
 
 
@@ -49,8 +50,8 @@ def _prefix(indptr):
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max, logarithmic,
               n_fluid, dt, indptr, indices, values, rhs):
-    """Row i of I - dt L and of the right-hand side v~_i (``v_fluid``) + the boundary terms
-    (boundary velocities from ``v``, all particles).
+    """Row i of m_i (I - dt L) and of the right-hand side m_i (v~_i (``v_fluid``) + the
+    boundary terms) (boundary velocities from ``v``, all particles).
 
     c_ij = -dt m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) >= 0, eta_ij
     the :func:`sphframe.operators.pair_viscosity` of the explicit kernel:
@@ -89,11 +90,14 @@ def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max
                 b2 += c * v[j, 2] if dim > 2 else 0.0
         indices[e0] = i
         values[e0, 0] = d
-        rhs[i, 0] = b0
+        mi = mass[i]
+        for k in range(e0, e):
+            values[k, 0] *= mi
+        rhs[i, 0] = mi * b0
         if dim > 1:
-            rhs[i, 1] = b1
+            rhs[i, 1] = mi * b1
         if dim > 2:
-            rhs[i, 2] = b2
+            rhs[i, 2] = mi * b2
 
 
 @njit(cache=True, parallel=True)
@@ -131,7 +135,7 @@ class BackwardEulerViscosity:
         self.nf, self.dim = n_fluid, dim
         # room for the diagonal and about a lattice's fluid neighbours; grown on demand
         self.A = BlockRows(n_fluid, n_fluid, 1, n_fluid * (1 + 8 * dim))
-        self.solver = BiCGStabSolver(n_fluid)
+        self.solver = CGSolver(n_fluid)
         self.rhs = np.zeros((n_fluid, dim))
         self.predicted = np.zeros((n_fluid, dim))
         self.solution = np.zeros((n_fluid, dim))
