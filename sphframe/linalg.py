@@ -392,8 +392,9 @@ def _bicg_update(x, r, s, t, ph, sh, alpha, omega):
 
 
 @njit(cache=True)
-def _bicgstab(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r, rhat, p, ph,
-              v, s, sh, t):
+def _square_start(indptr, indices, values, b, x, mask, part, dinv, r, work):
+    """The start of a square solve: the Jacobi diagonal, frozen unknowns, r = b - A x.
+    Returns (|b|, |r| / |b|); with b = 0, x = 0 and (0, 0)."""
     _csr_diagonal(indptr, indices, values, mask, dinv)
     _freeze(x, mask)
     _freeze(b, mask)
@@ -401,10 +402,16 @@ def _bicgstab(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r
     if bnorm == 0.0:
         for i in range(x.shape[0]):
             x[i] = 0.0
-        return 0, 0.0
-    _csr_matvec(indptr, indices, values, mask, x, v)
-    _combine(r, 1.0, b, -1.0, v)
-    res = math.sqrt(_dot(r, r, part)) / bnorm
+        return 0.0, 0.0
+    _csr_matvec(indptr, indices, values, mask, x, work)
+    _combine(r, 1.0, b, -1.0, work)
+    return bnorm, math.sqrt(_dot(r, r, part)) / bnorm
+
+
+@njit(cache=True)
+def _bicgstab(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r, rhat, p, ph,
+              v, s, sh, t):
+    bnorm, res = _square_start(indptr, indices, values, b, x, mask, part, dinv, r, v)
     if res <= rtol:
         return 0, res
     for i in range(r.shape[0]):
@@ -465,17 +472,7 @@ class BiCGStabSolver:
 
 @njit(cache=True)
 def _pcg_csr(indptr, indices, values, b, x, mask, rtol, max_iter, part, dinv, r, z, p, q):
-    _csr_diagonal(indptr, indices, values, mask, dinv)
-    _freeze(x, mask)
-    _freeze(b, mask)
-    bnorm = math.sqrt(_dot(b, b, part))
-    if bnorm == 0.0:
-        for i in range(x.shape[0]):
-            x[i] = 0.0
-        return 0, 0.0
-    _csr_matvec(indptr, indices, values, mask, x, q)
-    _combine(r, 1.0, b, -1.0, q)
-    res = math.sqrt(_dot(r, r, part)) / bnorm
+    bnorm, res = _square_start(indptr, indices, values, b, x, mask, part, dinv, r, q)
     if res <= rtol:
         return 0, res
     _scale(dinv, r, z)

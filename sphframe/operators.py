@@ -389,6 +389,29 @@ def pair_viscosity(eta_i, eta_j, logarithmic):
     return 2.0 * eta_i * (q - 1.0) / math.log(q)
 
 
+@njit(cache=True, inline="always")
+def viscous_pair(pairs, mass, rho, eta, eta2, wall_distance, mirror_max, logarithmic, n_fluid,
+                 i, n):
+    """The n-th pair of i in Morris' viscous term (:func:`viscous_laplacian`): ``(j, c, s)``
+    with ``c = m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2))`` [1/s] (<= 0;
+    the pair adds ``c (v_i - v_j)`` to the acceleration) and, for a mirrored boundary particle
+    j (index >= n_fluid with ``mirror_max > 0``, viscosity eta_i), ``s = 1 + min(d_j/d_i,
+    mirror_max)`` (the pair adds ``c s v_i``); ``s = 0`` otherwise. Shared by the explicit
+    kernel and the implicit step's matrix, so that the two are one operator."""
+    j = pairs.index[i, n]
+    dim = pairs.rij.shape[2]
+    r0, r1, r2 = _sep(pairs.rij, i, n, dim)
+    rr = r0 * r0 + r1 * r1 + r2 * r2
+    mirrored = j >= n_fluid and mirror_max > 0.0
+    # a mirrored wall particle stands for the fluid's mirror image: its viscosity too
+    eta_ij = pair_viscosity(eta[i], eta[i] if mirrored else eta[j], logarithmic)
+    c = mass[j] * eta_ij * rr * pairs.f[i, n] / (rho[i] * rho[j] * (rr + eta2))
+    s = 0.0
+    if mirrored:
+        s = 1.0 + min(wall_distance[j] / max(wall_distance[i], 1e-300), mirror_max)
+    return j, c, s
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max, logarithmic,
                       n_fluid, i0, i1, out):
@@ -402,24 +425,15 @@ def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max,
     d [m] the distance from the wall surface (into the fluid for fluid particles, behind the
     surface for boundary ones), so that the velocity vanishes on the surface itself; with
     ``mirror_max = 0`` boundary particles keep their own velocity and viscosity."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
+    dim = pairs.rij.shape[2]
     for i in prange(i0, i1):
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
-        di = wall_distance[i] if mirror_max > 0.0 else 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r0, r1, r2 = _sep(rij, i, n, dim)
-            rr = r0 * r0 + r1 * r1 + r2 * r2
-            mirrored = j >= n_fluid and mirror_max > 0.0
-            # a mirrored wall particle stands for the fluid's mirror image: its viscosity too
-            eta_ij = pair_viscosity(eta[i], eta[i] if mirrored else eta[j], logarithmic)
-            c = mass[j] * eta_ij * rr * fk[i, n] / (rho[i] * rho[j] * (rr + eta2))
-            if mirrored:
-                s = 1.0 + min(wall_distance[j] / max(di, 1e-300), mirror_max)
+        for n in range(pairs.count[i]):
+            j, c, s = viscous_pair(pairs, mass, rho, eta, eta2, wall_distance, mirror_max,
+                                   logarithmic, n_fluid, i, n)
+            if s > 0.0:
                 a0 += c * s * v[i, 0]
                 a1 += c * s * v[i, 1] if dim > 1 else 0.0
                 a2 += c * s * v[i, 2] if dim > 2 else 0.0

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 from sphframe.linalg import BlockRows, CGSolver
-from sphframe.operators import FASTMATH, pair_separation, pair_viscosity
+from sphframe.operators import FASTMATH, viscous_pair
 
 
 @njit(cache=True, parallel=True)
@@ -53,14 +53,13 @@ def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max
     """Row i of m_i (I - dt L) and of the right-hand side m_i (v~_i (``v_fluid``) + the
     boundary terms) (boundary velocities from ``v``, all particles).
 
-    c_ij = -dt m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) >= 0, eta_ij
-    the :func:`sphframe.operators.pair_viscosity` of the explicit kernel:
+    c_ij = -dt m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) >= 0, from
+    :func:`sphframe.operators.viscous_pair` as the explicit kernel's:
     a fluid neighbour gives -c_ij off the diagonal and c_ij on it; a boundary particle with
     its own velocity (mirror_max = 0) gives c_ij on the diagonal and c_ij v_j on the right;
-    a mirrored one (velocity -s v_i, s = min(d_j/d_i, mirror_max)) gives c_ij (1 + s) on the
-    diagonal, with eta_i for its viscosity, as in the explicit kernel."""
-    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
-    dim = rij.shape[2]
+    a mirrored one (velocity -min(d_j/d_i, mirror_max) v_i, viscosity eta_i) gives c_ij s on
+    the diagonal, s = 1 + min(d_j/d_i, mirror_max)."""
+    dim = pairs.rij.shape[2]
     for i in prange(n_fluid):
         e0 = indptr[i]
         e = e0 + 1
@@ -68,21 +67,17 @@ def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max
         b0 = v_fluid[i, 0]
         b1 = v_fluid[i, 1] if dim > 1 else 0.0
         b2 = v_fluid[i, 2] if dim > 2 else 0.0
-        di = max(wall_distance[i], 1e-300) if mirror_max > 0.0 else 1.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r0, r1, r2 = pair_separation(rij, i, n, dim)
-            rr = r0 * r0 + r1 * r1 + r2 * r2
-            mirrored = j >= n_fluid and mirror_max > 0.0
-            eta_ij = pair_viscosity(eta[i], eta[i] if mirrored else eta[j], logarithmic)
-            c = -dt * mass[j] * eta_ij * rr * fk[i, n] / (rho[i] * rho[j] * (rr + eta2))
+        for n in range(pairs.count[i]):
+            j, c, s = viscous_pair(pairs, mass, rho, eta, eta2, wall_distance, mirror_max,
+                                   logarithmic, n_fluid, i, n)
+            c = -dt * c
             if j < n_fluid:
                 d += c
                 indices[e] = j
                 values[e, 0] = -c
                 e += 1
-            elif mirrored:
-                d += c * (1.0 + min(wall_distance[j] / di, mirror_max))
+            elif s > 0.0:
+                d += c * s
             else:
                 d += c
                 b0 += c * v[j, 0]
