@@ -7,8 +7,8 @@ SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 from . import linalg, operators
 from .api import RunResult, prepare, resume, run
 from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
-from .interfaces import (Boundary, BoundarySet, Context, Operator, PressureMap, RheologyLaw,
-                         Scheme, Writer)
+from .interfaces import (Boundary, BoundarySet, Context, Gauge, Operator, PressureMap,
+                         RheologyLaw, Scheme, Writer)
 from .kernels import Kernel
 from .neighbours import NeighbourList
 from .params import REQUIRED, Param
@@ -21,7 +21,7 @@ __all__ = [
     "run", "resume", "prepare", "RunResult", "CaseError", "PluginError", "PluginFailed",
     "RunAborted", "RunInterrupted", "StepFailed",
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
-    "Writer",
+    "Writer", "Gauge",
     "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
     "Plugins", "hookimpl", "linalg", "operators",
 ]

@@ -82,6 +82,10 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
         "writers": Param([], "output writers (see `sphframe plugins`)", list, item=str),
         "log_every": Param(100, "write a statistics line to run.log every N steps", int, ge=1),
         "progress": Param(True, "progress bar when the terminal is interactive", bool),
+        "gauge_interval_s": Param(0.01, "simulated time between gauge samples in gauges.nc "
+                                        "(linearly interpolated between steps)", gt=0.0),
+        "gauge_flush_every": Param(50, "gauge samples between syncs of gauges.nc to disk (a "
+                                       "killed run keeps what was synced)", int, ge=1),
     },
     "periodic": {
         "x_m": Param([], "periodic along x: [lo, hi], the period's bounds [m]; a particle "
@@ -106,7 +110,7 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
                                   ge=0.0),
     },
 }
-PLUGIN_TABLES = ("boundaries", "steps", "writers")
+PLUGIN_TABLES = ("boundaries", "steps", "writers", "gauges")
 SECTIONS = tuple(CORE_SCHEMA) + PLUGIN_TABLES
 
 BLOCK_SCHEMA = {
@@ -281,6 +285,8 @@ def resolve(raw: dict, plugins, src: str) -> dict:
         seen.add(w)
     case["writers"] = _plugin_tables(raw, "writers", writers, src, dim,
                                      case["output"]["writers"], plugins, typed=True)
+    case["gauges"] = _plugin_tables(raw, "gauges", plugins.gauges, src, dim, None, plugins,
+                                    typed=True)
     if not case["output"]["dir"]:
         case["output"]["dir"] = str(Path("results") / case["case"]["name"])
     return case

@@ -159,7 +159,8 @@ def _plugin_detail(pl, name: str) -> int:
         raise CaseError("sphframe plugins", None, f"nothing is registered as {name!r}"
                                                   f"{suggest(name, every)}; see `sphframe plugins`")
     tables = {"operators": f"[steps.{name}]", "boundaries": f"[boundaries.{name}]",
-              "writers": f"[writers.{name}]", "rheology": "[rheology]"}
+              "writers": f"[writers.{name}]", "rheology": "[rheology]",
+              "gauges": f'[gauges.<any name>] type = "{name}"'}
     for kind, reg, e in found:
         print(f"{name}: {reg.what} ({kind}), from plugin '{e.plugin}'")
         doc = inspect.getdoc(e.obj) if not isinstance(e.obj, (str, bytes)) else ""

@@ -43,6 +43,16 @@ def sphframe_register_boundaries(registry):
 
 
 @hookspec
+def sphframe_register_gauges(registry):
+    """Called once at start-up: add gauge types with ``registry.add(name, cls, doc)``.
+
+    ``cls`` is a :class:`sphframe.Gauge` subclass (surface elevation, pressure and velocity
+    probes). Each table ``[gauges.<name>]`` (with ``type``) of the case file instantiates one;
+    the run records them in ``gauges.nc``. Returns nothing.
+    """
+
+
+@hookspec
 def sphframe_register_writers(registry):
     """Called once at start-up: add output writers with ``registry.add(name, cls, doc)``.
 

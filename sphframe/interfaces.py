@@ -213,7 +213,18 @@ class Boundary(Stateful):
         """Called once the particle set exists; ``starts`` gives where each block begins."""
 
     def move(self, particles, t: float, dt: float) -> None:
-        """Move boundary particles to time ``t + dt`` (moving walls only)."""
+        """Move boundary particles to time ``t + dt`` (moving walls only): set both their
+        positions and their velocities."""
+
+    def max_speed(self) -> float:
+        """The fastest this boundary's particles move [m/s] (0 for fixed walls): the
+        neighbour search's skin forecast and the CFL limit count it."""
+        return 0.0
+
+    def gauge_values(self) -> dict:
+        """Numbers the gauge record samples with the gauges: ``{variable: (value, attrs)}``
+        (a wavemaker's ``paddle_x`` [m]); the default is none."""
+        return {}
 
     def update_pressure(self, particles, nbrs, dt: float) -> None:
         """Set the pressure of particles on which the pressure equation is not solved.
@@ -270,6 +281,9 @@ class BoundarySet:
         for b in self.items:
             b.move(particles, t, dt)
 
+    def max_speed(self) -> float:
+        return max((b.max_speed() for b in self.items), default=0.0)
+
     def update_pressure(self, particles, nbrs, dt):
         for b in self.items:
             b.update_pressure(particles, nbrs, dt)
@@ -305,6 +319,41 @@ class BoundarySet:
         if not boxes:
             return None
         return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+
+
+class Gauge:
+    """A measurement sampled during the run and recorded in ``gauges.nc``: a free-surface
+    elevation, a pressure or velocity probe.
+
+    Gauges of one kind share a netCDF dimension (``dimension``, e.g. ``"gauge"`` or
+    ``"probe"``) whose coordinate holds the gauges' table names; :meth:`coords` gives each
+    gauge's coordinates along it (``{"gauge_x": (7.0, {"units": "m"})}``), ``variables`` the
+    quantities it samples with their CF attributes (``{"eta": {"units": "m", "long_name":
+    ...}}``), and :meth:`sample` their values now. The recorder samples every gauge after every
+    step and interpolates linearly in time to the case's uniform sampling times
+    (``output.gauge_interval_s``).
+    """
+
+    params: ClassVar[dict[str, Param]] = {}
+    dimension: ClassVar[str] = "gauge"
+    variables: ClassVar[dict[str, dict]] = {}
+
+    def __init__(self, *, params: dict, ctx: Context, name: str):
+        self.p = params
+        self.ctx = ctx
+        self.name = name
+
+    def setup(self, particles) -> None:
+        """Called once at set-up: check positions against the domain, allocate scratch."""
+
+    def coords(self) -> dict:
+        """``{coordinate name: (value, attrs)}`` of this gauge along its dimension."""
+        return {}
+
+    def sample(self, particles, nbrs) -> tuple:
+        """The values of ``variables``, in their order, at the particles' present state (NaN
+        where there is nothing to measure, e.g. a dry probe)."""
+        raise NotImplementedError
 
 
 class Writer(Stateful):

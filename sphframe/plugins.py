@@ -16,7 +16,7 @@ import pluggy
 
 from . import hookspecs
 from .errors import CaseError, PluginError
-from .interfaces import Boundary, Operator, RheologyLaw, Scheme, Writer
+from .interfaces import Boundary, Gauge, Operator, RheologyLaw, Scheme, Writer
 from .params import suggest
 from .registry import Registry
 
@@ -34,6 +34,7 @@ REGISTRY_SPECS = {
     "rheology": ("rheology law", RheologyLaw, True),
     "boundaries": ("boundary type", Boundary, True),
     "writers": ("writer", Writer, True),
+    "gauges": ("gauge type", Gauge, True),
     "cases": ("case", "path", False),
     "schemes": ("scheme", ("instance", Scheme), True),
 }

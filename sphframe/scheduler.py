@@ -27,6 +27,7 @@ from . import checkpoint, geometry
 from .case import periodic_bounds, periods, to_toml
 from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
 from .fileio import write_text
+from .gauges import FILE, GaugeRecord
 from .interfaces import BoundarySet, Context
 from .kernels import Kernel
 from .neighbours import NeighbourList
@@ -146,6 +147,7 @@ class Simulation:
                                   kernel=kernel, period=self.ctx.period_m)
         self._perm = np.empty(p.n_fluid, dtype=np.int64)
         self._g = float(np.linalg.norm(self.ctx.gravity_m_s2))
+        self._boundary_speed = self.boundaries.max_speed()   # a wavemaker's top speed
         self._scratch = {}
         self.writers = []
         for w in case["output"]["writers"]:
@@ -155,6 +157,13 @@ class Simulation:
             writer.name = w
             self._load(f"writer '{w}' (setup)", writer.setup, p)
             self.writers.append(writer)
+        self.gauges = []
+        for g, table in case["gauges"].items():
+            gauge = self._load(f"gauge '{g}'", plugins.gauges.get(table["type"]),
+                               params=_untyped(table), ctx=self.ctx, name=g)
+            self._load(f"gauge '{g}' (setup)", gauge.setup, p)
+            self.gauges.append(gauge)
+        self._gauge_record = None
         self.state.neighbours = self.nbrs
         self.state.plugins = self.stateful()
         self._snapshot = Snapshot(self.state)
@@ -319,7 +328,7 @@ class Simulation:
             dt, limit = tc["dt_s"], "fixed"
         else:
             h = self.ctx.h_m
-            vmax = st.stats.get("vmax", 0.0)
+            vmax = max(st.stats.get("vmax", 0.0), self._boundary_speed)
             amax = max(st.stats.get("amax", 0.0), self._g)
             limits = [("dt_max", tc["dt_max_s"]),
                       ("cfl", tc["cfl"] * h / vmax if vmax > 0 else math.inf),
@@ -355,7 +364,8 @@ class Simulation:
         # build plus twice this step's worth at the fastest speed (plus gravity).
         self._where = "neighbour search"
         travel = (self.nbrs.max_displacement(p.position)
-                  + 2.0 * (st.stats.get("vmax", 0.0) + self._g * dt) * dt)
+                  + 2.0 * (max(st.stats.get("vmax", 0.0), self._boundary_speed)
+                           + self._g * dt) * dt)
         if 2.0 * travel >= self.skin:
             self.nbrs.build(p.position)
             if re and st.step - st.reordered_at >= re:
@@ -411,6 +421,8 @@ class Simulation:
         self._where = "checkpoint"
         arrays, meta = self.state.capture()
         meta.update(version=__version__, recorder=recorder.state_dict())
+        if self._gauge_record is not None:
+            meta["gauges"] = self._gauge_record.state_dict()
         return checkpoint.write(path, arrays, meta)
 
     def restore(self, arrays: dict, meta: dict) -> None:
@@ -437,6 +449,8 @@ class Simulation:
         if resume is None:
             write_text(self.out_dir / "case.toml", to_toml(case))
         rec = Recorder(self, resume=None if resume is None else resume["recorder"])
+        gauges = self._gauge_record = GaugeRecord(
+            self, self.gauges, self.out_dir, resume=None if resume is None else resume.get("gauges"))
         schedule = checkpoint.Schedule(case["checkpoint"], self.out_dir, st.t_s)
         status, cause, failed_at, error, extra = "completed", None, None, None, {}
         with _stop_signals() as stop:
@@ -446,6 +460,8 @@ class Simulation:
                     self._check()
                     self._initial_fields()
                 rec.start()
+                self._where = "gauges"
+                gauges.start()
                 if resume is None:   # a run killed before its first checkpoint resumes too
                     self._write_checkpoint(schedule, rec)
                 while not rec.done():
@@ -476,6 +492,8 @@ class Simulation:
                         rec.frame(label="last_good")
                         break
                     self._hook("sphframe_step_end", sim=self)
+                    self._where = "gauges"
+                    gauges.step()
                     self._where = "recorder (run.log, frames)"
                     wrote = rec.step_done(time.perf_counter() - ts)
                     if stop.signal is not None:
@@ -502,6 +520,12 @@ class Simulation:
                 status, cause = "failed", str(error)
             finally:
                 rec.close_bar()
+                try:
+                    gauges.close()
+                except Exception as e:   # keep the first error, if any
+                    if error is None:
+                        status, cause = "failed", f"gauges ({FILE}): {_describe(e)}"
+                        error = PluginFailed(f"gauges ({FILE})", _describe(e))
                 for w in self.writers:
                     try:
                         w.close()

@@ -16,14 +16,21 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pytest
+import xarray as xr
 
 pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = ["dam_break", "--dx", "0.04", "--tf", "0.3", "--threads", "2",
         "--set", "checkpoint.interval_s=0.02", "--set", "output.interval_s=0.02",
-        "--set", "output.log_every=1", "--set", "output.progress=false"]
+        "--set", "output.log_every=1", "--set", "output.progress=false",
+        # gauges: a surface gauge in the surge's way and a probe on the far wall, synced to
+        # disk every 5 samples
+        "--set", "gauges.surge.type=elevation", "--set", "gauges.surge.x_m=1.5",
+        "--set", "gauges.wall.type=pressure_probe", "--set", "gauges.wall.x_m=3.2",
+        "--set", "gauges.wall.y_m=0.12", "--set", "output.gauge_flush_every=5"]
 SAME = ("steps", "t_end_s", "frames", "wall_corrections", "vmax_m_s", "energy", "solver",
         "boundaries", "neighbour_builds", "dt_min_s", "dt_max_s")
 
@@ -72,6 +79,10 @@ def assert_same_run(a: Path, b: Path):
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
     sa, sb = (json.loads((r / "summary.json").read_text()) for r in (a, b))
     assert sb["status"] == "completed"
+    with xr.open_dataset(a / "gauges.nc") as ga, xr.open_dataset(b / "gauges.nc") as gb:
+        assert len(ga.time) == 31    # 0 .. 0.3 s every 0.01 s
+        for name in ("time", "eta", "pressure"):
+            assert np.array_equal(ga[name].values, gb[name].values, equal_nan=True), name
     assert {k: sa[k] for k in SAME} == {k: sb[k] for k in SAME}
 
 
@@ -84,6 +95,12 @@ def test_sigkill_at_a_random_step_then_resume_is_bitwise_the_straight_run(straig
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL, f"seed {seed}: the run had ended"
+    # what the killed run synced is readable: uniform times from 0, in steps of 0.01 s
+    with xr.open_dataset(out / "gauges.nc") as g:
+        t = g.time.values
+        assert len(t) >= 1 and t[0] == 0.0
+        assert np.allclose(np.diff(t), 0.01)
+        assert g.eta.attrs["units"] == "m" and g.pressure.attrs["units"] == "Pa"
     r = sphframe("run", "--resume", str(out))
     assert r.returncode == 0, f"seed {seed}, killed at step {step}: {r.stderr}"
     assert_same_run(straight, out)

@@ -13,7 +13,7 @@ Registered through the ``sphframe`` entry-point group; uses only sphframe's publ
 from sphframe import Scheme, hookimpl
 
 from .projection import PressureProjection
-from .steps import (BodyForce, Continuity, MoveFinal, MoveIntermediate, PressureCorrection,
+from .steps import (BodyForce, Continuity, DampingZone, MoveFinal, MoveIntermediate, PressureCorrection,
                     PressureExplicit, Shifting, StartupDamping, Viscosity, XSPH)
 
 OPERATORS = {
@@ -28,6 +28,7 @@ OPERATORS = {
     "move_final": MoveFinal,
     "shifting": Shifting,
     "startup_damping": StartupDamping,
+    "damping_zone": DampingZone,
 }
 
 

@@ -442,6 +442,16 @@ class PressureProjection(Operator):
                                 "the pressure_projection step needs boundaries whose pressure "
                                 "is an affine map of the fluid pressure (a tank: "
                                 "wall_pressure = 'static')")
+            if b.max_speed() > 0.0 and self.p["formulation"] == "orthogonal":
+                # its divergence is the adjoint of the gradient, in which no boundary
+                # velocity appears: every wall is impermeable at rest, and a paddle plows
+                # through water that hardly moves (measured: beside it under 10 % of the
+                # paddle's speed); the ppe's divergence takes the wall particles' velocities
+                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
+                                "moves, and the orthogonal projection (pressure_projection."
+                                "formulation = 'orthogonal', the default scheme) holds every "
+                                "boundary at rest; use scheme.name = 'ppe', whose Poisson "
+                                "equation takes the wall velocities")
         nf, n, dim = p.n_fluid, p.n, p.dim
         self.ppe = self.p["formulation"] == "ppe"
         if self.ppe:  # the Poisson matrix: B's rows, one scalar per entry

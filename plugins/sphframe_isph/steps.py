@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from sphframe import FLUID, WALL, CaseError, Operator, Param, StepFailed
+from sphframe import FLUID, REQUIRED, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
@@ -65,7 +65,7 @@ class Viscosity(Operator):
     it calls. ``form = "divergence"`` (the paper): tau from the velocity gradient, then its
     divergence; wall particles (velocity 0) enter the velocity gradient, which gives no-slip
     walls. ``form = "laplacian"``: Morris et al. (1997)'s pairwise (1/rho) div(eta grad v) with
-    eta_i + eta_j, and with ``wall_velocity = "mirror"`` Morris' no-slip velocities on the
+    eta_i + eta_j (or twice their logarithmic mean, ``pair_viscosity``), and with ``wall_velocity = "mirror"`` Morris' no-slip velocities on the
     boundary particles, -min(d_w/d_f, mirror_max) v_f, which put the no-slip on the wall
     surface, in the viscous term and in the shear rate (start-up Poiseuille within 0.4 %,
     power-law channels within 1.4 %, docs/validation.md). Writes the fields
@@ -632,4 +632,44 @@ class StartupDamping(Operator):
         if self.ctx.t_s < self.p["duration_s"]:
             a, b = _fluid(p)
             _scale_rows(p.velocity, math.exp(-dt / self.p["timescale_s"]), a, b)
+        return p
+
+
+@njit(cache=True, parallel=True)
+def _damp(pos, vel, x0, x1, rate, dt, i0, i1):
+    for i in prange(i0, i1):
+        xi = (pos[i, 0] - x0) / (x1 - x0)
+        if xi > 0.0:
+            f = math.exp(-rate * min(xi, 1.0) ** 2 * dt)
+            for k in range(vel.shape[1]):
+                vel[i, k] *= f
+
+
+class DampingZone(Operator):
+    """A wave absorber: beyond ``x_start_m`` the fluid velocity decays as
+    v <- v exp(-rate xi^2 dt), xi = (x - x_start)/(x_end - x_start) clipped to 1, so waves
+    entering the zone die out without a reflecting jump in damping (a sponge layer, after
+    Israeli & Orszag 1981). Not part of the paper's scheme: add it to ``scheme.steps`` after
+    ``pressure_correction``. Its reflection coefficient is measured in docs/validation.md."""
+
+    params = {
+        "x_start_m": Param(REQUIRED, "where the damping begins [m]"),
+        "x_end_m": Param(REQUIRED, "where it reaches its full rate [m] (the zone's length: "
+                                   "one to two wavelengths)"),
+        "rate_1_s": Param(5.0, "the damping rate at and beyond x_end_m [1/s]", gt=0.0),
+    }
+    reads = ("position", "velocity")
+    writes = ("velocity",)
+
+    def __init__(self, *, params, ctx):
+        super().__init__(params=params, ctx=ctx)
+        if not params["x_end_m"] > params["x_start_m"]:
+            raise CaseError(ctx.source, "steps.damping_zone.x_end_m",
+                            f"value {params['x_end_m']} must be > x_start_m "
+                            f"({params['x_start_m']})")
+
+    def __call__(self, p, nbrs, dt):
+        a, b = _fluid(p)
+        _damp(p.position, p.velocity, self.p["x_start_m"], self.p["x_end_m"],
+              self.p["rate_1_s"], dt, a, b)
         return p

@@ -1,10 +1,12 @@
-"""Fixed walls made of particles (Koshizuka et al. 1998): a rectangular tank."""
+"""Walls made of particles (Koshizuka et al. 1998): a rectangular tank, a piston wavemaker."""
 
 from sphframe import hookimpl
 
+from .piston import Piston
 from .tank import Tank
 
 
 @hookimpl
 def sphframe_register_boundaries(registry):
     registry.add("tank", Tank)
+    registry.add("piston", Piston)

@@ -1,0 +1,297 @@
+"""A piston wavemaker: a vertical plate of wall particles whose face follows x_m + X(t).
+
+Its particles sit in ``layers`` columns behind the face (the first, dx/2 behind it, is the wall
+layer; the others are dummies), from ``bottom_m`` up ``height_m``, and all carry the paddle
+velocity dX/dt. Their pressure is the tank's static map with the paddle's acceleration: a
+kernel average of the fluid pressure plus rho (g - a_paddle) . (r_w - r_f) (Adami et al. 2012
+for moving walls), so the projection pushes the water with the paddle. A fluid particle
+found behind the face is put back in front of it with at least the paddle's speed.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from sphframe import DUMMY, WALL, Boundary, CaseError, Param, PressureMap
+
+from .signals import Composed, Regular, Table
+from .tank import _apply_map, _static_map
+
+
+@njit(cache=True, parallel=True)
+def _place(pos, vel, own, rel_x, face, speed):
+    for k in prange(own.shape[0]):
+        i = own[k]
+        pos[i, 0] = face + rel_x[k]
+        vel[i, 0] = speed
+        for d in range(1, vel.shape[1]):
+            vel[i, d] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def _push_forward(pos, vel, n_fluid, face, speed, y0, y1, gap):
+    """Fluid behind the face (within the paddle's height) is put ``gap`` in front of it and
+    moves at least with the paddle. Returns how many were moved."""
+    moved = 0
+    for i in prange(n_fluid):
+        if pos[i, 0] < face and y0 <= pos[i, 1] <= y1:
+            pos[i, 0] = face + gap
+            if vel[i, 0] < speed:
+                vel[i, 0] = speed
+            moved += 1
+    return moved
+
+
+@njit(cache=True, parallel=True)
+def _face_distance(pos, n_fluid, face, y0, y1, out):
+    for i in prange(n_fluid):
+        if y0 <= pos[i, 1] <= y1:
+            out[i] = min(out[i], pos[i, 0] - face)
+
+
+@njit(cache=True)
+def _count_behind(pos, n_fluid, face, y0, y1):
+    c = 0
+    for i in range(n_fluid):
+        if pos[i, 0] < face and y0 <= pos[i, 1] <= y1:
+            c += 1
+    return c
+
+
+def _read_table(path: Path, source, key):
+    """(t, X) columns of a CSV file (a header line is allowed); a CaseError names the file."""
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise CaseError(source, key, f"cannot read {path}: {e.strerror or e}") from None
+    rows = []
+    for n, row in enumerate(csv.reader(text.splitlines()), start=1):
+        if not row or row[0].strip().startswith("#"):
+            continue
+        try:
+            rows.append((float(row[0]), float(row[1])))
+        except (ValueError, IndexError):
+            if rows or n > 1:
+                raise CaseError(source, key, f"{path} line {n}: {','.join(row)!r} is not two "
+                                "numbers t_s, x_m") from None
+    t = np.array([r[0] for r in rows])
+    x = np.array([r[1] for r in rows])
+    if len(t) < 2 or not np.all(np.isfinite(t)) or not np.all(np.isfinite(x)):
+        raise CaseError(source, key, f"{path} needs at least two rows of finite t_s, x_m")
+    if np.any(np.diff(t) <= 0):
+        raise CaseError(source, key, f"{path}: the times must increase strictly")
+    return t, x
+
+
+class Piston(Boundary):
+    """Piston wavemaker: wall particles whose face follows x_m + X(t) and carry dX/dt."""
+
+    params = {
+        "x_m": Param(0.0, "rest position of the paddle face [m]; the water starts in front of "
+                          "it (x > x_m)"),
+        "signal": Param("regular", "'regular' (target wave height and period, Biesel's "
+                        "stroke), 'composed' (segments) or 'file' (a CSV time series)", str,
+                        choices=("regular", "composed", "file")),
+        "wave_height_m": Param(0.05, "regular: target wave height H [m]", gt=0.0),
+        "period_s": Param(1.5, "regular: wave period T [s]", gt=0.0),
+        "ramp_periods": Param(2.0, "regular: the stroke ramps in over this many periods "
+                                   "(0.5 (1 - cos) ramp; 0 starts at full speed)", ge=0.0),
+        "water_depth_m": Param(None, "still-water depth h for Biesel's stroke [m]; default: "
+                                     "the top of the fluid blocks above bottom_m", gt=0.0),
+        "segments": Param([], "composed: a list of {cycles, period_s, stroke_m} (stroke_m the "
+                              "full stroke, paddle between -S/2 and +S/2)", list, item=dict),
+        "blend_s": Param(0.1, "composed: each junction (start and end included) is bridged "
+                              "over this time by the cubic that keeps position and velocity "
+                              "continuous [s]", ge=0.0),
+        "path": Param("", "file: CSV of t_s, x_m (displacement from x_m), relative to the "
+                          "case file", str),
+        "bottom_m": Param(None, "y of the paddle's lower end [m]; default: the lowest fluid "
+                                "block's floor"),
+        "height_m": Param(None, "paddle height [m]; default: twice the water depth", gt=0.0),
+        "layers": Param(3, "particle columns: 1 wall layer + (layers - 1) dummies; they must "
+                           "fill the kernel support", int, ge=1),
+        "film_fluid_neighbours": Param(0, "as the tank's: fluid particles with fewer fluid "
+                                          "neighbours give the paddle no pressure", int, ge=0),
+        "safeguard": Param(True, "put back fluid particles found behind the paddle face "
+                                 "(counted in summary.json)", bool),
+    }
+
+    def __init__(self, *, params, ctx, name):
+        super().__init__(params=params, ctx=ctx, name=name)
+        src, key = ctx.source, f"boundaries.{name}"
+        if ctx.dim != 2:
+            raise CaseError(src, f"{key}.type", "value 'piston' is 2-D only")
+        blocks = ctx.case["fluid"]["blocks"]
+        bottom = params["bottom_m"]
+        self.y0 = float(min(b["lo_m"][1] for b in blocks) if bottom is None else bottom)
+        depth = params["water_depth_m"]
+        self.depth = float(max(b["hi_m"][1] for b in blocks) - self.y0 if depth is None
+                           else depth)
+        if not self.depth > 0.0:
+            raise CaseError(src, f"{key}.bottom_m", f"value {self.y0} lies at or above the "
+                            "water: no still-water depth in front of the paddle")
+        self.height = float(params["height_m"] or 2.0 * self.depth)
+        need = int(math.ceil(ctx.kernel.support / ctx.dx_m - 0.5))
+        if params["layers"] < need:
+            raise CaseError(src, f"{key}.layers", f"value {params['layers']} does not fill the "
+                            f"kernel support (2h = {ctx.kernel.support:g} m at dx = "
+                            f"{ctx.dx_m:g} m): needs >= {need}")
+        self.signal = self._signal(params, src, key)
+        self.x_rest = float(params["x_m"])
+        self.corrections = 0
+        self._t = 0.0
+        self._state = (0.0, 0.0, 0.0)
+
+    def _signal(self, p, src, key):
+        kind = p["signal"]
+        if kind == "regular":
+            return Regular(p["wave_height_m"], p["period_s"], p["ramp_periods"], self.depth)
+        if kind == "composed":
+            segs = p["segments"]
+            if not segs:
+                raise CaseError(src, f"{key}.segments", "missing: signal = 'composed' needs a "
+                                "list of {cycles, period_s, stroke_m}")
+            shortest = math.inf
+            for n, s in enumerate(segs):
+                if not isinstance(s, dict) or set(s) != {"cycles", "period_s", "stroke_m"}:
+                    raise CaseError(src, f"{key}.segments[{n}]", f"value {s!r}: each segment "
+                                    "is a table with exactly cycles, period_s, stroke_m")
+                for k in ("cycles", "period_s", "stroke_m"):
+                    v = s[k]
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                        raise CaseError(src, f"{key}.segments[{n}].{k}",
+                                        f"value {v!r} must be a number > 0")
+                shortest = min(shortest, s["cycles"] * s["period_s"])
+            if p["blend_s"] > 0.5 * shortest:
+                raise CaseError(src, f"{key}.blend_s", f"value {p['blend_s']} must be at most "
+                                f"half the shortest segment ({shortest:g} s)")
+            return Composed(segs, p["blend_s"])
+        if not p["path"]:
+            raise CaseError(src, f"{key}.path", "missing: signal = 'file' needs a CSV path")
+        path = Path(p["path"])
+        if not path.is_absolute():
+            path = Path(src).parent / path
+        return Table(*_read_table(path, src, f"{key}.path"))
+
+    # the paddle's particles, relative to the face
+    def _columns(self):
+        dx, L = self.ctx.dx_m, self.p["layers"]
+        rows = int(round(self.height / dx))
+        x = -(np.arange(L) + 0.5) * dx
+        y = self.y0 + (np.arange(rows) + 0.5) * dx
+        gx, gy = np.meshgrid(x, y, indexing="ij")
+        layer = np.repeat(np.arange(L), rows)
+        return np.stack([gx.ravel(), gy.ravel()], axis=1), layer
+
+    def count(self):
+        return self.p["layers"] * int(round(self.height / self.ctx.dx_m))
+
+    def blocks(self):
+        rel, layer = self._columns()
+        rel = rel + np.array([self.x_rest, 0.0])
+        rho0, m = self.ctx.rho0_kg_m3, self.ctx.rho0_kg_m3 * self.ctx.dx_m ** 2
+        return [{"kind": kind, "position": rel[sel], "mass": np.full(int(sel.sum()), m),
+                 "density": np.full(int(sel.sum()), rho0)}
+                for kind, sel in ((WALL, layer == 0), (DUMMY, layer > 0))]
+
+    def setup(self, particles, starts):
+        rel, layer = self._columns()
+        nw = int(np.sum(layer == 0))
+        self.own = np.concatenate([np.arange(starts[0], starts[0] + nw),
+                                   np.arange(starts[1], starts[1] + len(rel) - nw)]).astype(np.int64)
+        self.rel_x = np.concatenate([rel[layer == 0, 0], rel[layer > 0, 0]])
+        self.depth_behind = -self.rel_x
+        self.n_fluid = particles.n_fluid
+        self._map_offset = np.zeros(len(self.own))
+        self._grow_map(len(self.own) * 32)
+        self._g_eff = np.zeros(2)
+        self.place(particles, self.ctx.t_s)
+
+    def place(self, particles, t):
+        """Put the paddle where the signal has it at time t [s]."""
+        self._t = t
+        self._state = self.signal.state(t)
+        _place(particles.position, particles.velocity, self.own, self.rel_x,
+               self.x_rest + self._state[0], self._state[1])
+
+    @property
+    def face_m(self) -> float:
+        """The paddle face's position x_m + X [m] now."""
+        return self.x_rest + self._state[0]
+
+    def move(self, particles, t, dt):
+        self.place(particles, t + dt)
+
+    def max_speed(self):
+        return self.signal.max_speed
+
+    def has_pressure_map(self):
+        return True
+
+    def pressure_map(self, particles, nbrs):
+        pairs = nbrs.pairs(particles.position)
+        # the paddle accelerates: the fluid next to it feels g - a (Adami et al. 2012)
+        self._g_eff[:] = self.ctx.gravity_m_s2
+        self._g_eff[0] -= self._state[2]
+        while True:
+            m = _static_map(pairs, particles.density, self.own, self.n_fluid, self._g_eff,
+                            self.p["film_fluid_neighbours"], self._map_rows, self._map_cols,
+                            self._map_w, self._map_offset)
+            if m >= 0:
+                break
+            self._grow_map(2 * self._map_w.shape[0])
+        return PressureMap(rows=self._map_rows[:m], cols=self._map_cols[:m],
+                           weights=self._map_w[:m], offset_rows=self.own,
+                           offset=self._map_offset)
+
+    def _grow_map(self, capacity):
+        self._map_rows = np.zeros(capacity, dtype=np.int64)
+        self._map_cols = np.zeros(capacity, dtype=np.int64)
+        self._map_w = np.zeros(capacity)
+
+    def update_pressure(self, particles, nbrs, dt):
+        m = self.pressure_map(particles, nbrs)
+        _apply_map(particles.pressure, m.rows, m.cols, m.weights, m.offset_rows, m.offset)
+
+    def enforce(self, particles):
+        if not self.p["safeguard"]:
+            return 0
+        moved = _push_forward(particles.position, particles.velocity, self.n_fluid,
+                              self.face_m, self._state[1], self.y0, self.y0 + self.height,
+                              0.05 * self.ctx.dx_m)
+        self.corrections += int(moved)
+        return int(moved)
+
+    def outside(self, particles):
+        return int(_count_behind(particles.position, self.n_fluid, self.face_m, self.y0,
+                                 self.y0 + self.height))
+
+    def wall_distance(self, particles, out):
+        _face_distance(particles.position, self.n_fluid, self.face_m, self.y0,
+                       self.y0 + self.height, out)
+        out[self.own] = self.depth_behind
+        return True
+
+    def gauge_values(self):
+        """What the gauge record carries for this boundary: the face position [m]."""
+        return {"paddle_x": (self.face_m, {"units": "m",
+                                           "long_name": f"paddle face position ({self.name})"})}
+
+    def diagnostics(self):
+        return {"wall_corrections": self.corrections,
+                "stroke_m": float(getattr(self.signal, "stroke_m", float("nan"))),
+                "max_speed_m_s": float(self.signal.max_speed)}
+
+    def state_dict(self):
+        # the particles are saved with the others; the signal's state follows from the time
+        return {"corrections": self.corrections, "t_s": self._t}
+
+    def load_state_dict(self, state):
+        self.corrections = int(state["corrections"])
+        self._t = float(state["t_s"])
+        self._state = self.signal.state(self._t)

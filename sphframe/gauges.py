@@ -1,0 +1,214 @@
+"""The gauge record: every gauge of the case (``[gauges.<name>]``) and every boundary's own
+numbers (a paddle's position), sampled after each step, interpolated linearly in time to
+uniform sampling times and appended to ``gauges.nc``.
+
+``gauges.nc`` is a netCDF file in the classic 64-bit-offset format, readable with
+``xarray.open_dataset``: an unlimited dimension ``time`` (coordinate ``time`` [s]); one
+dimension per kind of gauge (``gauge``, ``probe``, ...) whose coordinate holds the gauges'
+table names, with their coordinates (``gauge_x`` [m] ...); the variables over
+``(time, <kind>)`` (``eta`` [m], ``pressure`` [Pa] ...); boundary variables over ``time``
+(``paddle_x`` [m]). Every variable has CF ``units`` and ``long_name``; the global attributes
+hold the resolved case and the sphframe version. Records are appended and the file synced
+every ``output.gauge_flush_every`` samples, at every checkpoint and at the end: the classic
+format's record count is written on each sync, so a run killed between syncs leaves a file
+that reads up to its last one. A resumed run drops the records after its checkpoint.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+FILE = "gauges.nc"
+
+
+class GaugeRecord:
+    """Samples ``sim``'s gauges and boundaries and writes ``out_dir/gauges.nc``."""
+
+    def __init__(self, sim, gauges: list, out_dir: Path, resume: dict | None = None):
+        self.sim = sim
+        self.gauges = gauges
+        self.path = Path(out_dir) / FILE
+        oc = sim.case["output"]
+        self.interval = oc["gauge_interval_s"]
+        self.flush_every = oc["gauge_flush_every"]
+        # the columns: (variable, dimension or None, gauge or boundary, index in its sample)
+        self.columns = []
+        self.kinds = {}      # dimension -> [gauges]
+        for g in gauges:
+            self.kinds.setdefault(g.dimension, []).append(g)
+        for dim, members in self.kinds.items():
+            for var in members[0].variables:
+                for g in members:
+                    self.columns.append((var, dim, g, list(g.variables).index(var)))
+        self.boundary_vars = []   # (variable, boundary, key)
+        seen = set()
+        for b in sim.boundaries.items:
+            for key in b.gauge_values():
+                var = key if key not in seen else f"{key}_{b.name}"
+                seen.add(var)
+                self.boundary_vars.append((var, b, key))
+        self.enabled = bool(self.columns or self.boundary_vars)
+        self.n_values = len(self.columns) + len(self.boundary_vars)
+        self.pending = []       # rows (t, values) not yet written
+        self.written = 0        # records in the file
+        self.next_k = 0         # index of the next sampling time
+        self.prev = None        # (t, values) of the last step
+        self._nc = None
+        if resume is not None and self.enabled:
+            self._truncate(int(resume["written"]))
+            self.next_k = int(resume["next_k"])
+            self.prev = (float(resume["prev_t"]), np.asarray(resume["prev_values"], float))
+
+    # ------------------------------------------------------------------ sampling
+    def _values(self) -> np.ndarray:
+        p, nbrs = self.sim.particles, self.sim.nbrs
+        out = np.empty(self.n_values)
+        samples = {id(g): g.sample(p, nbrs) for g in self.gauges}
+        for n, (_, _, g, k) in enumerate(self.columns):
+            out[n] = samples[id(g)][k]
+        for n, (_, b, key) in enumerate(self.boundary_vars):
+            out[len(self.columns) + n] = b.gauge_values()[key][0]
+        return out
+
+    def start(self) -> None:
+        """Create the file (a new run) and take the sample at the start time."""
+        if not self.enabled:
+            return
+        if self.prev is None:   # a new run, not a resumed one
+            self._create()
+            t = self.sim.t
+            values = self._values()
+            self.prev = (t, values)
+            self.next_k = int(math.floor(t / self.interval + 1e-9))
+            self._emit(t, values)
+        else:
+            self._open()
+
+    def step(self) -> None:
+        """After a step: the samples whose times it crossed, interpolated from its ends."""
+        if not self.enabled:
+            return
+        t1, v1 = self.sim.t, self._values()
+        self._emit(t1, v1)
+        if len(self.pending) >= self.flush_every:
+            self.flush()
+
+    def _emit(self, t1, v1):
+        t0, v0 = self.prev
+        while True:
+            ts = self.next_k * self.interval
+            if ts > t1 + 1e-9 * max(1.0, abs(t1)):
+                break
+            w = 0.0 if t1 <= t0 else min(max((ts - t0) / (t1 - t0), 0.0), 1.0)
+            self.pending.append((ts, v0 + w * (v1 - v0)))
+            self.next_k += 1
+        self.prev = (t1, v1)
+
+    # ------------------------------------------------------------------ the file
+    def _create(self):
+        import netCDF4
+
+        from . import __version__
+        from .case import to_toml
+
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        nc = netCDF4.Dataset(tmp, "w", format="NETCDF3_64BIT_OFFSET")
+        nc.title = f"sphframe gauges: {self.sim.case['case']['name']}"
+        nc.Conventions = "CF-1.8"
+        nc.sphframe_version = __version__
+        nc.case = to_toml(self.sim.case)
+        nc.createDimension("time", None)
+        t = nc.createVariable("time", "f8", ("time",))
+        t.units, t.long_name, t.standard_name = "s", "simulated time", "time"
+        for dim, members in self.kinds.items():
+            nc.createDimension(dim, len(members))
+            width = max(len(g.name) for g in members)
+            nc.createDimension(f"{dim}_name_length", width)
+            names = nc.createVariable(dim, "S1", (dim, f"{dim}_name_length"))
+            names.long_name = f"{dim} name (its case-file table)"
+            names._Encoding = "utf-8"
+            names[:] = netCDF4.stringtochar(np.array([g.name for g in members], f"S{width}"))
+            for cname, (_, attrs) in members[0].coords().items():
+                c = nc.createVariable(cname, "f8", (dim,))
+                c.setncatts(attrs)
+                c[:] = [g.coords()[cname][0] for g in members]
+            for var, attrs in members[0].variables.items():
+                v = nc.createVariable(var, "f8", ("time", dim), fill_value=np.nan)
+                v.setncatts(attrs)
+                v.coordinates = " ".join(members[0].coords())
+        for var, b, key in self.boundary_vars:
+            v = nc.createVariable(var, "f8", ("time",), fill_value=np.nan)
+            v.setncatts(b.gauge_values()[key][1])
+        nc.close()
+        os.replace(tmp, self.path)
+        self._open()
+
+    def _open(self):
+        import netCDF4
+
+        self._nc = netCDF4.Dataset(self.path, "a")
+        self.written = len(self._nc.dimensions["time"])
+
+    def flush(self) -> None:
+        """Append the pending records and sync the file."""
+        if not self.enabled or self._nc is None or not self.pending:
+            return
+        nc, n0, rows = self._nc, self.written, self.pending
+        n1 = n0 + len(rows)
+        values = np.array([r[1] for r in rows])
+        nc["time"][n0:n1] = [r[0] for r in rows]
+        by_var = {}
+        for n, (var, dim, g, _) in enumerate(self.columns):
+            by_var.setdefault(var, []).append(n)
+        for var, cols in by_var.items():
+            nc[var][n0:n1, :] = values[:, cols]
+        for n, (var, _, _) in enumerate(self.boundary_vars):
+            nc[var][n0:n1] = values[:, len(self.columns) + n]
+        nc.sync()
+        self.written = n1
+        self.pending = []
+
+    def _truncate(self, n: int) -> None:
+        """Keep the first ``n`` records (a resumed run rewrites what came after)."""
+        import netCDF4
+
+        if not self.path.exists():
+            raise FileNotFoundError(f"{self.path} (the gauges of the run being resumed)")
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        with netCDF4.Dataset(self.path) as src, \
+                netCDF4.Dataset(tmp, "w", format="NETCDF3_64BIT_OFFSET") as dst:
+            dst.setncatts({k: src.getncattr(k) for k in src.ncattrs()})
+            for name, d in src.dimensions.items():
+                dst.createDimension(name, None if d.isunlimited() else len(d))
+            for name, v in src.variables.items():
+                fill = v.getncattr("_FillValue") if "_FillValue" in v.ncattrs() else None
+                out = dst.createVariable(name, v.dtype if v.dtype != "S1" else "S1",
+                                         v.dimensions, fill_value=fill)
+                out.setncatts({k: v.getncattr(k) for k in v.ncattrs() if k != "_FillValue"})
+                v.set_auto_mask(False)
+                v.set_auto_chartostring(False)
+                out.set_auto_chartostring(False)
+                if v.dimensions and v.dimensions[0] == "time":
+                    out[:n] = v[:n]
+                else:
+                    out[:] = v[:]
+        os.replace(tmp, self.path)
+
+    def state_dict(self) -> dict:
+        """For a checkpoint: everything sampled so far is written first."""
+        if not self.enabled:
+            return {}
+        self.flush()
+        t, v = self.prev
+        return {"written": self.written, "next_k": self.next_k, "prev_t": t,
+                "prev_values": [float(x) for x in v]}
+
+    def close(self) -> None:
+        if self._nc is not None:
+            self.flush()
+            self._nc.close()
+            self._nc = None

@@ -1,0 +1,183 @@
+"""The piston wavemaker (plugins/sphframe_walls/piston.py, signals.py) and linear wave theory
+(sphframe.analysis) against ../shared/reference/README.md."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import sphframe
+from sphframe import analysis as wa
+from sphframe_walls.signals import Composed, Regular, Table
+
+H0 = 0.65
+
+
+@pytest.mark.parametrize("period,k,length,hs", [(1.0, 4.0653, 1.5456, 1.8792),
+                                                (1.5, 2.0545, 3.0583, 1.2696)])
+def test_dispersion_and_biesel_match_the_reference_table(period, k, length, hs):
+    assert wa.wavenumber(2 * math.pi / period, H0) == pytest.approx(k, abs=1e-4)
+    assert wa.wavelength(period, H0) == pytest.approx(length, abs=1e-4)
+    assert wa.biesel_height_over_stroke(period, H0) == pytest.approx(hs, abs=1e-4)
+    # omega^2 = g k tanh(kh) to round-off, deep water H/S -> 2, shallow H/S -> 2kh... (kh)
+    kk = wa.wavenumber(2 * math.pi / period, H0)
+    assert (2 * math.pi / period) ** 2 == pytest.approx(9.81 * kk * math.tanh(kk * H0), rel=1e-12)
+    assert wa.biesel_height_over_stroke(0.05, H0) == pytest.approx(2.0, rel=1e-6)
+
+
+def _series(t, y):
+    return xr.DataArray(y, coords={"time": t}, dims="time")
+
+
+def test_linear_elevation_of_a_sinusoidal_paddle_is_biesel_and_dispersion():
+    t = np.arange(0.0, 80.0, 0.01)
+    stroke, period = 0.04, 1.5
+    x_paddle = 0.5 * stroke * np.sin(2 * math.pi * t / period) * np.minimum(t / 4.0, 1.0)
+    eta = wa.linear_elevation(t, x_paddle, [4.0, 7.0], H0)
+    late = slice(3000, 5000)
+    height = eta[late, 0].max() - eta[late, 0].min()
+    assert height == pytest.approx(wa.biesel_height_over_stroke(period, H0) * stroke, rel=2e-3)
+    a, b = _series(t[late], eta[late, 0]), _series(t[late], eta[late, 1])
+    assert wa.wave_celerity(a, b, 3.0) == pytest.approx(wa.celerity(period, H0), rel=2e-3)
+    waves = wa.zero_crossing_waves(a)
+    assert np.allclose(waves.period, period, rtol=2e-3)
+    assert np.allclose(waves.height, height, rtol=5e-3)
+    # the elevation at the paddle leads its displacement by a quarter period (in phase with
+    # the paddle's velocity)
+    e0 = wa.linear_elevation(t, x_paddle, 0.0, H0)
+    lag = (t[late][np.argmax(x_paddle[late][:150])] - t[late][np.argmax(e0[late][:150])])
+    assert lag % period == pytest.approx(period / 4, abs=0.02)
+
+
+def test_goda_suzuki_recovers_a_known_reflection():
+    t = np.arange(0.0, 60.0, 0.02)
+    period, kr, spacing = 1.5, 0.25, 0.6
+    k = wa.wavenumber(2 * math.pi / period, H0)
+    w = 2 * math.pi / period
+    e1 = np.cos(w * t) + kr * np.cos(w * t + 0.9)
+    e2 = np.cos(w * t - k * spacing) + kr * np.cos(w * t + k * spacing + 0.9)
+    ds = wa.incident_reflected(_series(t, e1), _series(t, e2), spacing, H0)
+    assert ds.attrs["reflection_coefficient"] == pytest.approx(kr, abs=0.01)
+
+
+def test_regular_signal_strokes_from_biesel_and_ramps_in():
+    sig = Regular(0.05, 1.5, 2.0, H0)
+    assert sig.stroke_m == pytest.approx(0.05 / 1.2696, rel=1e-4)
+    t = np.arange(0.0, 9.0, 1e-3)
+    x = np.array([sig.state(s)[0] for s in t])
+    assert np.abs(x[t < 3.0]).max() < 0.5 * sig.stroke_m       # still ramping
+    assert np.abs(x[t > 4.0]).max() == pytest.approx(0.5 * sig.stroke_m, rel=1e-3)
+    _check_derivatives(sig, t)
+
+
+def _check_derivatives(sig, t):
+    st = np.array([sig.state(s) for s in t])
+    dt = t[1] - t[0]
+    # velocity and acceleration are the derivatives of the position: no jumps anywhere
+    assert np.abs(np.diff(st[:, 0]) / dt - 0.5 * (st[1:, 1] + st[:-1, 1])).max() < 1e-3
+    assert np.abs(np.diff(st[:, 1])).max() < 20.0 * dt   # |a| < 20 m/s^2: V continuous
+    return st
+
+
+def test_composed_signal_is_continuous_in_position_and_velocity():
+    # the paper's: 2 cycles at T = 1.0 s, then 2.5 at T = 1.5 s with a larger stroke
+    sig = Composed([{"cycles": 2, "period_s": 1.0, "stroke_m": 0.1},
+                    {"cycles": 2.5, "period_s": 1.5, "stroke_m": 0.2}], 0.1)
+    t = np.arange(0.0, 7.0, 1e-4)
+    st = _check_derivatives(sig, t)
+    assert st[0, 0] == st[0, 1] == 0.0                     # from rest
+    assert np.abs(st[t > 5.9, 1]).max() == 0.0             # and back to rest
+    mid = (t > 0.3) & (t < 1.7)
+    assert np.abs(st[mid, 0]).max() == pytest.approx(0.05, rel=1e-3)
+    late = (t > 2.3) & (t < 5.5)
+    assert np.abs(st[late, 0]).max() == pytest.approx(0.1, rel=1e-3)
+
+
+def test_table_signal_interpolates_and_holds_its_ends():
+    t = np.linspace(0.0, 2.0, 41)
+    sig = Table(t, 0.02 * np.sin(math.pi * t))
+    assert sig.state(0.55)[0] == pytest.approx(0.02 * math.sin(math.pi * 0.55), abs=1e-6)
+    assert sig.state(0.55)[1] == pytest.approx(0.02 * math.pi * math.cos(math.pi * 0.55), rel=1e-3)
+    assert sig.state(5.0)[1] == 0.0 and sig.state(-1.0)[1] == 0.0
+
+
+def _flume(tmp_path, **extra):
+    case = {
+        "case": {"name": "flume"},
+        "scheme": {"name": "ppe"},
+        "time": {"end_s": 1.0},
+        "particles": {"dx_m": 0.04},
+        "fluid": {"blocks": [{"lo_m": [0.0, 0.0], "hi_m": [3.0, 0.64]}]},
+        "rheology": {"law": "newtonian", "mu_Pa_s": 1e-3},
+        "boundaries": {"tank": {"origin_m": [-0.32, 0.0], "size_m": [3.32, 1.2]},
+                       "paddle": {"type": "piston", "x_m": 0.0, "signal": "regular",
+                                  "wave_height_m": 0.05, "period_s": 1.0,
+                                  "ramp_periods": 0.5}},
+        "output": {"interval_s": 0.5, "progress": False, "writers": []},
+    }
+    for k, v in extra.items():
+        case.setdefault(k, {}).update(v)
+    return case
+
+
+class FollowsPaddle:
+    def __init__(self):
+        self.rows = []
+
+    @sphframe.hookimpl
+    def sphframe_step_end(self, sim):
+        p, nf = sim.particles, sim.particles.n_fluid
+        pad = next(b for b in sim.boundaries.items if b.name == "paddle")
+        near = (p.position[:nf, 0] - pad.face_m < 0.06) & (p.position[:nf, 1] < 0.5)
+        self.rows.append((pad._state[1], p.velocity[:nf][near, 0].mean(),
+                          p.position[:nf, 0].min() - pad.face_m))
+
+
+def test_the_water_moves_with_the_paddle_and_never_passes_it(tmp_path):
+    probe = FollowsPaddle()
+    res = sphframe.run(_flume(tmp_path), plugins=[probe], out=str(tmp_path / "r"))
+    s = res.summary
+    assert s["status"] == "completed"
+    assert s["boundaries"]["paddle"]["wall_corrections"] == 0
+    assert s["fluid_outside_walls"] == 0
+    u_pad, u_fluid, gap = np.array(probe.rows).T
+    fast = np.abs(u_pad) > 0.5 * np.abs(u_pad).max()
+    # the water beside the face moves with it (measured within 6 %)
+    assert np.abs(u_fluid[fast] - u_pad[fast]).max() < 0.15 * np.abs(u_pad).max()
+    assert gap.min() > 0.25 * 0.04     # never closer than a quarter dx to the face
+
+
+def test_the_default_projection_refuses_a_moving_paddle(tmp_path):
+    case = _flume(tmp_path)
+    case["scheme"] = {"name": "default"}
+    with pytest.raises(sphframe.CaseError, match="boundaries.paddle.*orthogonal projection.*ppe"):
+        sphframe.run(case, out=str(tmp_path / "r"))
+
+
+@pytest.mark.parametrize("table,match", [
+    ({"signal": "composed"}, "segments.*missing"),
+    ({"signal": "composed", "segments": [{"cycles": 2, "period_s": 1.0}]},
+     r"segments\[0\].*exactly cycles, period_s, stroke_m"),
+    ({"signal": "composed", "segments": [{"cycles": 2, "period_s": -1.0, "stroke_m": 0.1}]},
+     r"segments\[0\]\.period_s.*> 0"),
+    ({"signal": "file"}, "path.*missing"),
+    ({"signal": "file", "path": "nope.csv"}, "cannot read"),
+    ({"signal": "wobble"}, "signal.*not allowed"),
+])
+def test_bad_paddle_tables_name_the_key(tmp_path, table, match):
+    case = _flume(tmp_path)
+    case["boundaries"]["paddle"].update(table)
+    with pytest.raises(sphframe.CaseError, match=match):
+        sphframe.prepare(case)
+
+
+def test_a_paddle_file_with_a_bad_line_names_the_line(tmp_path):
+    csv = tmp_path / "paddle.csv"
+    csv.write_text("t_s,x_m\n0,0\n0.5,0.01\n1.0,oops\n")
+    case = _flume(tmp_path)
+    case["boundaries"]["paddle"].update(signal="file", path=str(csv))
+    with pytest.raises(sphframe.CaseError, match="line 4"):
+        sphframe.prepare(case)
