@@ -14,6 +14,7 @@ from .neighbours import NeighbourList
 from .params import REQUIRED, Param
 from .particles import DUMMY, FLUID, KIND_NAMES, WALL, Particles
 from .plugins import Plugins, hookimpl
+from .results import Run, open_run
 
 __version__ = "0.1.0"
 
@@ -23,5 +24,5 @@ __all__ = [
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
     "Writer", "Gauge",
     "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
-    "Plugins", "hookimpl", "linalg", "operators",
+    "Plugins", "hookimpl", "linalg", "operators", "open_run", "Run",
 ]

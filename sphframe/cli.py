@@ -232,10 +232,12 @@ def build_parser() -> argparse.ArgumentParser:
                                             "scheme or case)")
     pp.set_defaults(func=cmd_plugins)
     p = sub.add_parser("plot", help="render results to PNG (snapshots, validation plots)")
-    p.add_argument("what", choices=("snapshots", "front", "hydrostatic", "energy", "vmax"),
+    p.add_argument("what", choices=("snapshots", "front", "hydrostatic", "energy", "vmax",
+                                    "gauges"),
                    help="snapshots: particles at given times; front: surge front vs "
                         "Martin & Moyce; hydrostatic: pressure vs depth; energy: E(t)/E0; "
-                        "vmax: max |v| / sqrt(gH) against time (from run.log)")
+                        "vmax: max |v| / sqrt(gH) against time (from run.log); gauges: "
+                        "eta(t) per gauge against linear theory (from gauges.nc)")
     p.add_argument("results", help="a results folder written by `sphframe run`")
     p.add_argument("--times", type=float, nargs="*", metavar="T",
                    help="snapshots: times [s] to show, each as the nearest frame "

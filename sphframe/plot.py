@@ -540,8 +540,58 @@ def plot_vmax(results_dir, output, dpi: int = 150) -> Path:
 
 
 # ------------------------------------------------------------------ command line
+def read_gauges(results_dir):
+    """The run's ``gauges.nc`` as an ``xarray.Dataset`` (loaded; a CaseError naming the file
+    if it is missing or unreadable)."""
+    import xarray as xr
+    d = _results_dir(results_dir)
+    path = d / "gauges.nc"
+    if not path.is_file():
+        raise CaseError(str(path), None, "no gauge record: the case has no [gauges.<name>] "
+                                         "tables (or the run wrote none yet)")
+    try:
+        with xr.open_dataset(path) as ds:
+            return ds.load()
+    except (OSError, ValueError) as e:
+        raise CaseError(str(path), None, f"cannot read it: {e}") from None
+
+
+def plot_gauges(results_dir, output, dpi: int = 150) -> Path:
+    """Surface elevation eta(t) [m] at every elevation gauge, one panel each; where the record
+    holds a paddle's position (``paddle_x`` with its ``rest_x_m`` and ``water_depth_m``),
+    linear theory's elevation for that paddle motion at the gauge's distance from it
+    (:func:`sphframe.analysis.linear_elevation`) on the same axes."""
+    from . import analysis
+    ds = read_gauges(results_dir)
+    if "eta" not in ds:
+        raise CaseError(str(_results_dir(results_dir) / "gauges.nc"), None,
+                        "no elevation gauges (type = \"elevation\") to plot")
+    t = ds["time"].values
+    paddle = ds["paddle_x"] if "paddle_x" in ds else None
+    n = ds.sizes["gauge"]
+    fig = _figure(8.0, 1.9 * n + 0.8)
+    axes = [fig.add_subplot(n, 1, k + 1) for k in range(n)]
+    for k, ax in enumerate(axes):
+        g = ds["gauge"].values[k]
+        x = float(ds["gauge_x"].values[k])
+        ax.plot(t, ds["eta"].values[:, k], "-", color="C0", lw=1.2, label="sphframe")
+        if paddle is not None and len(t) > 2:
+            rest = float(paddle.attrs["rest_x_m"])
+            depth = float(paddle.attrs["water_depth_m"])
+            lin = analysis.linear_elevation(t, paddle.values, x - rest, depth)
+            ax.plot(t, lin, "k--", lw=1, label="linear theory (recorded paddle motion)")
+        ax.set_ylabel("eta [m]")
+        ax.set_title(f"{g}: x = {x:g} m", fontsize=9, loc="left")
+        ax.grid(True, alpha=0.3)
+        if k == 0:
+            ax.legend(fontsize=8, loc="upper left")
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    return _save(fig, output, dpi)
+
+
 def main(args) -> int:
-    """``sphframe plot {snapshots,front,hydrostatic,energy,vmax} RESULTS -o OUT.png``."""
+    """``sphframe plot {snapshots,front,hydrostatic,energy,vmax,gauges} RESULTS -o OUT.png``."""
     what = args.what
     times = getattr(args, "times", None)
     reference = getattr(args, "reference", None)
@@ -565,6 +615,8 @@ def main(args) -> int:
         out = plot_energy(args.results, args.output, others, dpi)
     elif what == "vmax":
         out = plot_vmax(args.results, args.output, dpi)
+    elif what == "gauges":
+        out = plot_gauges(args.results, args.output, dpi)
     else:                                   # argparse's choices prevent this
         raise CaseError("plot", None, f"unknown plot {what!r}")
     print(f"sphframe: wrote {out}", file=sys.stderr)

@@ -100,3 +100,22 @@ def test_a_gauge_table_without_a_known_type_is_refused(tmp_path):
         sphframe.prepare("still_tank", {"gauges": {"g1": {"x_m": 0.3}}})
     with pytest.raises(sphframe.CaseError, match=r"gauges\.g1\.x_m.*missing|required"):
         sphframe.prepare("still_tank", {"gauges": {"g1": {"type": "elevation"}}})
+
+
+def test_open_run_gives_frames_fields_gauges_and_summary(tmp_path):
+    out = tmp_path / "r"
+    sphframe.run("still_tank", out=str(out), time__end_s=0.1, output__interval_s=0.05,
+                 output__progress=False,
+                 gauges={"middle": {"type": "elevation", "x_m": 0.5}})
+    with sphframe.open_run(out) as run:
+        assert np.allclose(run.times, [0.0, 0.05, 0.1])
+        mesh = run.frame(0.06)
+        assert float(mesh.field_data["time_s"][0]) == 0.05
+        fluid = run.field("pressure", 0.1, kind="fluid")
+        assert len(fluid) == run.summary["fluid_particles"] and fluid.max() > 0
+        assert run.select("wall", 0.1).n_points + run.select("dummy", 0.1).n_points \
+            + len(fluid) == run.summary["particles"]
+        assert list(run.gauges.gauge.values) == ["middle"]
+        assert run.case["case"]["name"] == "still_tank"
+    with pytest.raises(sphframe.CaseError, match="no results folder"):
+        sphframe.open_run(tmp_path / "nothing")

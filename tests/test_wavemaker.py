@@ -83,17 +83,24 @@ def _check_derivatives(sig, t):
 
 
 def test_composed_signal_is_continuous_in_position_and_velocity():
-    # the paper's: 2 cycles at T = 1.0 s, then 2.5 at T = 1.5 s with a larger stroke
+    # the paper's: 2 cycles at T = 1.0 s, then 2.5 at T = 1.5 s with a larger stroke (the
+    # same paddle speed amplitude on both sides of the junction)
     sig = Composed([{"cycles": 2, "period_s": 1.0, "stroke_m": 0.1},
-                    {"cycles": 2.5, "period_s": 1.5, "stroke_m": 0.2}], 0.1)
+                    {"cycles": 2.5, "period_s": 1.5, "stroke_m": 0.15}], 0.1, 0.5)
     t = np.arange(0.0, 7.0, 1e-4)
     st = _check_derivatives(sig, t)
     assert st[0, 0] == st[0, 1] == 0.0                     # from rest
-    assert np.abs(st[t > 5.9, 1]).max() == 0.0             # and back to rest
+    assert np.abs(st[t > 5.75, :]).max() == 0.0            # and back to rest at the end
+    # the ramps over half a period keep the acceleration within 1.5 times the sinusoids' own
+    # (A w^2 = 2.0 and 1.3 m/s^2; measured 2.75): a bridge from rest over 0.1 s took 7.5
+    assert np.abs(st[:, 2]).max() < 1.5 * 0.05 * (2 * math.pi) ** 2
     mid = (t > 0.3) & (t < 1.7)
     assert np.abs(st[mid, 0]).max() == pytest.approx(0.05, rel=1e-3)
     late = (t > 2.3) & (t < 5.5)
-    assert np.abs(st[late, 0]).max() == pytest.approx(0.1, rel=1e-3)
+    assert np.abs(st[late, 0]).max() == pytest.approx(0.075, rel=1e-3)
+    # segments of different paddle speeds: still continuous, through the bridge
+    _check_derivatives(Composed([{"cycles": 2, "period_s": 1.0, "stroke_m": 0.1},
+                                 {"cycles": 2, "period_s": 1.5, "stroke_m": 0.2}], 0.1, 0.5), t)
 
 
 def test_table_signal_interpolates_and_holds_its_ends():

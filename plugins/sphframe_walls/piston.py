@@ -105,9 +105,12 @@ class Piston(Boundary):
                                      "the top of the fluid blocks above bottom_m", gt=0.0),
         "segments": Param([], "composed: a list of {cycles, period_s, stroke_m} (stroke_m the "
                               "full stroke, paddle between -S/2 and +S/2)", list, item=dict),
-        "blend_s": Param(0.1, "composed: each junction (start and end included) is bridged "
-                              "over this time by the cubic that keeps position and velocity "
-                              "continuous [s]", ge=0.0),
+        "blend_s": Param(0.1, "composed: each junction between segments is bridged over this "
+                              "time by the cubic that keeps position and velocity continuous "
+                              "[s]", ge=0.0),
+        "ramp_s": Param(None, "composed: the cosine ramp from rest over the first ramp_s and "
+                              "back to rest over the last [s]; default: half the first "
+                              "segment's period", ge=0.0),
         "path": Param("", "file: CSV of t_s, x_m (displacement from x_m), relative to the "
                           "case file", str),
         "bottom_m": Param(None, "y of the paddle's lower end [m]; default: the lowest fluid "
@@ -170,7 +173,12 @@ class Piston(Boundary):
             if p["blend_s"] > 0.5 * shortest:
                 raise CaseError(src, f"{key}.blend_s", f"value {p['blend_s']} must be at most "
                                 f"half the shortest segment ({shortest:g} s)")
-            return Composed(segs, p["blend_s"])
+            ramp = 0.5 * segs[0]["period_s"] if p["ramp_s"] is None else p["ramp_s"]
+            total = sum(s["cycles"] * s["period_s"] for s in segs)
+            if ramp > 0.5 * total:
+                raise CaseError(src, f"{key}.ramp_s", f"value {ramp} must be at most half the "
+                                f"signal's length ({total:g} s)")
+            return Composed(segs, p["blend_s"], ramp)
         if not p["path"]:
             raise CaseError(src, f"{key}.path", "missing: signal = 'file' needs a CSV path")
         path = Path(p["path"])
@@ -279,8 +287,11 @@ class Piston(Boundary):
 
     def gauge_values(self):
         """What the gauge record carries for this boundary: the face position [m]."""
+        # the rest position and depth let a reader compute linear theory from the file alone
         return {"paddle_x": (self.face_m, {"units": "m",
-                                           "long_name": f"paddle face position ({self.name})"})}
+                                           "long_name": f"paddle face position ({self.name})",
+                                           "rest_x_m": self.x_rest,
+                                           "water_depth_m": self.depth})}
 
     def diagnostics(self):
         return {"wall_corrections": self.corrections,

@@ -4,9 +4,12 @@ velocity and acceleration, continuous in position and velocity.
 * :class:`Regular` — first-order waves of a target height and period: the stroke from
   Biesel's transfer function, ramped in over a number of periods by 0.5 (1 - cos(pi t/T_r)).
 * :class:`Composed` — segments of sinusoids, each ``cycles`` periods of ``period_s`` with a full
-  stroke ``stroke_m``, starting from rest. Each junction (the start and the end included) is
-  bridged over ``blend_s`` by the cubic that matches position and velocity on both sides, so
-  the paddle never jumps in velocity.
+  stroke ``stroke_m``, one after another, under the cosine ramp of :class:`Regular` over the
+  first ``ramp_s`` and its mirror image over the last ``ramp_s`` (from rest and back to rest:
+  an impulsive start would need an infinite acceleration, and a 0.1 s bridge from rest to
+  the paper's first segment took 7.5 m/s^2, which threw the water up the paddle). Each
+  junction between segments is bridged over ``blend_s`` by the cubic that matches position
+  and velocity on both sides, so the paddle never jumps in velocity.
 * :class:`Table` — a time series (t, X) interpolated by a cubic spline; held at its first
   value before it and at its last after it.
 """
@@ -70,9 +73,9 @@ def _hermite(t, t0, t1, x0, v0, x1, v1):
 
 
 class Composed(Signal):
-    """Sinusoid segments one after another, from rest, bridged at each junction."""
+    """Sinusoid segments one after another, ramped in and out, bridged at each junction."""
 
-    def __init__(self, segments, blend_s):
+    def __init__(self, segments, blend_s, ramp_s):
         self.segments = []   # (t_start, t_end, amplitude, omega)
         t = 0.0
         for seg in segments:
@@ -82,33 +85,42 @@ class Composed(Signal):
             t = end
         self.t_end = t
         self.blend = blend_s
+        self.ramp = ramp_s
         self.max_speed = 1.5 * max(a * w for _, _, a, w in self.segments)
 
-    def _plain(self, t):
-        """The unbridged signal: rest before the first segment, the last value after."""
-        if t <= 0.0:
+    def _sines(self, t):
+        """The segments' sinusoids alone (0 outside them)."""
+        if t <= 0.0 or t >= self.t_end:
             return 0.0, 0.0, 0.0
         for t0, t1, a, w in self.segments:
             if t < t1:
                 p = w * (t - t0)
                 return a * math.sin(p), a * w * math.cos(p), -a * w * w * math.sin(p)
-        t0, t1, a, w = self.segments[-1]
-        return a * math.sin(w * (t1 - t0)), 0.0, 0.0
+        return 0.0, 0.0, 0.0
+
+    def _bridged(self, t):
+        b = self.blend
+        for k, (t0, t1, _, _) in enumerate(self.segments[:-1]):
+            lo, hi = t1 - 0.5 * b, t1 + 0.5 * b
+            if b > 0.0 and lo <= t < hi:
+                x0, v0, _ = self._sines(lo)
+                x1, v1, _ = self._sines(hi)
+                return _hermite(t, lo, hi, x0, v0, x1, v1)
+        return self._sines(t)
 
     def state(self, t):
-        b = self.blend
-        if t <= 0.0:
+        if t <= 0.0 or t >= self.t_end:
             return 0.0, 0.0, 0.0
-        if b > 0.0 and t < b:   # from rest into the first segment
-            x1, v1, _ = self._plain(b)
-            return _hermite(t, 0.0, b, 0.0, 0.0, x1, v1)
-        for tj in (s[1] for s in self.segments):
-            lo, hi = tj - 0.5 * b, tj + 0.5 * b
-            if b > 0.0 and lo <= t < hi:   # into the next segment, or to rest at the end
-                x0, v0, _ = self._plain(lo)
-                x1, v1, _ = self._plain(hi) if tj < self.t_end else (self._plain(hi)[0], 0.0, 0.0)
-                return _hermite(t, lo, hi, x0, v0, x1, v1)
-        return self._plain(t)
+        x, v, a = self._bridged(t)
+        # the envelope: up over the first ramp_s, down over the last (mirror image)
+        if t < self.ramp:
+            r, dr, ddr = _ramp(t, self.ramp)
+        elif t > self.t_end - self.ramp:
+            r, dr, ddr = _ramp(self.t_end - t, self.ramp)
+            dr = -dr
+        else:
+            return x, v, a
+        return r * x, dr * x + r * v, ddr * x + 2.0 * dr * v + r * a
 
 
 class Table(Signal):

@@ -1,0 +1,138 @@
+"""Waves in the flume against linear theory (../shared/reference/README.md): the bundled
+regular_waves and wave_flume cases, coarse (dx = 0.04 m) and shortened to what each
+measurement needs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import sphframe
+from sphframe import analysis as wa
+
+pytestmark = pytest.mark.validation  # against a named reference
+
+T, H_TARGET = 1.5, 0.05
+
+
+@pytest.fixture(scope="module")
+def regular(tmp_path_factory):
+    """regular_waves to 13 s in a 12.5 m flume (the absorber from 10.5 m): the waves reach
+    9 m, three wavelengths out, at about 9.5 s and nothing reflected returns before 13 s."""
+    out = tmp_path_factory.mktemp("regular") / "r"
+    res = sphframe.run("regular_waves", out=str(out), time__end_s=13.0, output__writers=[],
+                       output__progress=False,
+                       fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [12.48, 0.64]}],
+                       boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [12.8, 1.2]},
+                       steps__damping_zone={"x_start_m": 10.5, "x_end_m": 12.48})
+    assert res.summary["status"] == "completed"
+    with xr.open_dataset(out / "gauges.nc") as ds:
+        return res, ds.load()
+
+
+def _window(ds, gauge, depth):
+    """The record at a gauge once the ramped-in waves have reached it at full height (the
+    ramp's end plus the travel at the group velocity, plus a period)."""
+    x = float(ds.gauge_x.sel(gauge=gauge))
+    t0 = 2 * T + x / wa.group_velocity(T, depth) + T
+    return ds.eta.sel(gauge=gauge).sel(time=slice(t0, None))
+
+
+def _height(ds, gauge, depth):
+    e = _window(ds, gauge, depth)
+    return float(wa.zero_crossing_waves(e - e.mean()).height.mean())
+
+
+def test_regular_waves_keep_still_water_level_and_no_particle_passes_the_paddle(regular):
+    res, ds = regular
+    depth = res.case["boundaries"]["paddle"]["water_depth_m"]
+    for g in ("x2", "x4", "x6", "x8"):
+        assert abs(float(_window(ds, g, depth).mean())) < 0.005, g
+    assert res.summary["fluid_outside_walls"] == 0
+
+
+def test_regular_waves_travel_at_the_linear_celerity(regular):
+    res, ds = regular
+    depth = res.case["boundaries"]["paddle"]["water_depth_m"]
+    c = [wa.wave_celerity(_window(ds, a, depth), _window(ds, b, depth), 1.0)
+         for a, b in (("x6", "x7"), ("x7", "x8"), ("x8", "x9"))]
+    assert float(np.mean(c)) == pytest.approx(wa.celerity(T, depth), rel=0.03), c
+
+
+@pytest.mark.xfail(strict=True, reason="at dx = 0.04 m (H = 1.25 dx) the waves lose height as "
+                   "they travel: 0.0447 m at 6 m and 0.0426 m at 9 m for a 0.05 m target "
+                   "(21 December 2026); the finer runs are on docs/validation.md")
+def test_regular_wave_height_at_two_to_three_wavelengths_is_biesel(regular):
+    res, ds = regular
+    depth = res.case["boundaries"]["paddle"]["water_depth_m"]
+    for g in ("x6", "x7", "x8", "x9"):
+        assert _height(ds, g, depth) == pytest.approx(H_TARGET, rel=0.10), g
+
+
+@pytest.mark.xfail(strict=True, reason="the same loss: 0.048 m at 3 m, 0.0426 m at 9 m, 11 % "
+                   "over two wavelengths at dx = 0.04 m")
+def test_regular_wave_height_decays_less_than_10_percent_over_two_wavelengths(regular):
+    res, ds = regular
+    depth = res.case["boundaries"]["paddle"]["water_depth_m"]
+    assert _height(ds, "x9", depth) > 0.9 * _height(ds, "x3", depth)
+
+
+@pytest.fixture(scope="module")
+def flume(tmp_path_factory):
+    """wave_flume to 10.8 s, the first crests past every gauge, in a 14 m flume."""
+    out = tmp_path_factory.mktemp("flume") / "r"
+    res = sphframe.run("wave_flume", out=str(out), time__end_s=10.8, output__writers=[],
+                       output__progress=False,
+                       fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [14.0, 0.64]}],
+                       boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [14.32, 1.2]})
+    assert res.summary["status"] == "completed"
+    with xr.open_dataset(out / "gauges.nc") as ds:
+        return res, ds.load()
+
+
+def _first_crest(t, eta, level):
+    """(time, height) of the first local maximum above ``level``."""
+    above = np.flatnonzero((eta[1:-1] > level) & (eta[1:-1] >= eta[:-2]) & (eta[1:-1] >= eta[2:]))
+    return (float(t[above[0] + 1]), float(eta[above[0] + 1])) if len(above) else (math.nan, 0.0)
+
+
+def test_the_first_crest_reaches_each_gauge_when_linear_theory_says(flume):
+    res, ds = flume
+    t = ds.time.values
+    pad = ds.paddle_x
+    for g in ds.gauge.values:
+        x = float(ds.gauge_x.sel(gauge=g)) - pad.attrs["rest_x_m"]
+        lin = wa.linear_elevation(t, pad.values, x, pad.attrs["water_depth_m"])
+        # linear theory's first crest higher than 5 mm (the leading ripples are smaller), and
+        # the simulation's first crest of at least half its height
+        t_lin, crest = _first_crest(t, lin, 0.005)
+        t_sim, _ = _first_crest(t, ds.eta.sel(gauge=g).values, 0.5 * crest)
+        assert t_lin < t[-1] - 0.5, (g, t_lin)
+        assert abs(t_sim - t_lin) < 0.1, (g, t_sim, t_lin)
+
+
+def test_flume_bottom_pressure_is_hydrostatic_before_the_waves(flume):
+    res, ds = flume
+    depth = ds.paddle_x.attrs["water_depth_m"]
+    dx = res.case["particles"]["dx_m"]
+    for probe in ds.probe.values:
+        # before the leading disturbance (at most sqrt(g h)) arrives
+        x = float(ds.probe_x.sel(probe=probe))
+        quiet = ds.pressure.sel(probe=probe).sel(time=slice(0.5, 0.8 * x / math.sqrt(9.81 * depth)))
+        y = float(ds.probe_y.sel(probe=probe))
+        # P = 0 on the surface particles, dx/2 below the still-water level
+        expected = 1000.0 * 9.81 * (depth - dx / 2 - y)
+        assert float(quiet.mean()) == pytest.approx(expected, rel=0.02), probe
+
+
+@pytest.mark.xfail(strict=True, reason="after the paddle stops (5.75 s) the water beside its "
+                   "face keeps gaining speed (0.2 m/s at 6 s, 0.8 m/s at 8.3 s in the full "
+                   "flume) and a few particles cross the face (7 put back by 9.5 s); larger "
+                   "strokes blow up: the moving wall's contact line is an open problem")
+def test_no_particle_passes_the_paddle(flume):
+    res, ds = flume
+    assert res.summary["fluid_outside_walls"] == 0
+    assert res.summary["boundaries"]["paddle"]["wall_corrections"] == 0
