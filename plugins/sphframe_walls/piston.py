@@ -295,7 +295,7 @@ class Piston(Boundary):
 
     def diagnostics(self):
         return {"wall_corrections": self.corrections,
-                "stroke_m": float(getattr(self.signal, "stroke_m", float("nan"))),
+                "stroke_m": float(self.signal.stroke_m),
                 "max_speed_m_s": float(self.signal.max_speed)}
 
     def state_dict(self):

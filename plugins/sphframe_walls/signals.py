@@ -86,6 +86,7 @@ class Composed(Signal):
         self.t_end = t
         self.blend = blend_s
         self.ramp = ramp_s
+        self.stroke_m = max(2.0 * a for _, _, a, _ in self.segments)   # the largest
         self.max_speed = 1.5 * max(a * w for _, _, a, w in self.segments)
 
     def _sines(self, t):
@@ -130,6 +131,7 @@ class Table(Signal):
         from scipy.interpolate import CubicSpline
 
         self.t0, self.t1 = float(t[0]), float(t[-1])
+        self.stroke_m = float(np.max(x) - np.min(x))
         self.spline = CubicSpline(t, x)
         self.d1, self.d2 = self.spline.derivative(1), self.spline.derivative(2)
         fine = np.linspace(self.t0, self.t1, 20 * len(t))
