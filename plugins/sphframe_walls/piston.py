@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from sphframe import DUMMY, WALL, Boundary, CaseError, Param, PressureMap
+from sphframe import DUMMY, WALL, Boundary, CaseError, Param
 
 from .signals import Composed, Regular, Table
-from .tank import _apply_map, _static_map
+from .tank import StaticMap, _apply_map
 
 
 @njit(cache=True, parallel=True)
@@ -215,8 +215,7 @@ class Piston(Boundary):
         self.rel_x = np.concatenate([rel[layer == 0, 0], rel[layer > 0, 0]])
         self.depth_behind = -self.rel_x
         self.n_fluid = particles.n_fluid
-        self._map_offset = np.zeros(len(self.own))
-        self._grow_map(len(self.own) * 32)
+        self._map = StaticMap(self.own, len(self.own) * 32)
         self._g_eff = np.zeros(2)
         self.place(particles, self.ctx.t_s)
 
@@ -246,21 +245,8 @@ class Piston(Boundary):
         # the paddle accelerates: the fluid next to it feels g - a (Adami et al. 2012)
         self._g_eff[:] = self.ctx.gravity_m_s2
         self._g_eff[0] -= self._state[2]
-        while True:
-            m = _static_map(pairs, particles.density, self.own, self.n_fluid, self._g_eff,
-                            self.p["film_fluid_neighbours"], self._map_rows, self._map_cols,
-                            self._map_w, self._map_offset)
-            if m >= 0:
-                break
-            self._grow_map(2 * self._map_w.shape[0])
-        return PressureMap(rows=self._map_rows[:m], cols=self._map_cols[:m],
-                           weights=self._map_w[:m], offset_rows=self.own,
-                           offset=self._map_offset)
-
-    def _grow_map(self, capacity):
-        self._map_rows = np.zeros(capacity, dtype=np.int64)
-        self._map_cols = np.zeros(capacity, dtype=np.int64)
-        self._map_w = np.zeros(capacity)
+        return self._map.compute(pairs, particles.density, self.n_fluid, self._g_eff,
+                                 self.p["film_fluid_neighbours"])
 
     def update_pressure(self, particles, nbrs, dt):
         m = self.pressure_map(particles, nbrs)

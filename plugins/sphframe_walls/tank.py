@@ -124,6 +124,35 @@ def _static_map(pairs, rho, own, n_fluid, g, min_fluid, rows, cols, weights, off
     return m
 
 
+class StaticMap:
+    """The static wall-pressure map of a set of boundary particles ``own``, computed into
+    buffers kept from step to step (grown, rarely, when the fluid crowds the walls more than
+    ever before): what :meth:`Tank.pressure_map` and the piston's return."""
+
+    def __init__(self, own, capacity: int):
+        self.own = np.asarray(own, dtype=np.int64)
+        self.offset = np.zeros(len(self.own))
+        self._grow(max(int(capacity), 16))
+
+    def _grow(self, capacity):
+        self.rows = np.zeros(capacity, dtype=np.int64)
+        self.cols = np.zeros(capacity, dtype=np.int64)
+        self.weights = np.zeros(capacity)
+
+    def compute(self, pairs, rho, n_fluid, g, min_fluid) -> PressureMap:
+        """P_w = sum_f W_wf (P_f + rho_f g . (r_w - r_f)) / sum_f W_wf over the fluid
+        neighbours with at least ``min_fluid`` fluid neighbours; ``g`` [m/s^2] the
+        acceleration the fluid feels relative to the wall. Returns views of the buffers."""
+        while True:
+            m = _static_map(pairs, rho, self.own, n_fluid, g, min_fluid, self.rows, self.cols,
+                            self.weights, self.offset)
+            if m >= 0:
+                break
+            self._grow(2 * self.weights.shape[0])
+        return PressureMap(rows=self.rows[:m], cols=self.cols[:m], weights=self.weights[:m],
+                           offset_rows=self.own, offset=self.offset)
+
+
 @njit(cache=True)
 def _apply_map(pressure, rows, cols, weights, offset_rows, offset):
     """P[offset_rows] = offset, then P[rows] += weights P[cols] (cols are fluid particles)."""
@@ -256,9 +285,8 @@ class Tank(Boundary):
                             f"kernel support (2h = {ctx.kernel.support:g} m at dx = {ctx.dx_m:g} m):"
                             f" needs >= {need}")
         self._points = None
-        self._own = None
+        self._map = None
         self._depth = None
-        self._map_w = None
         self.corrections = 0
         self.deepest_m = 0.0  # deepest penetration beyond a wall surface the safeguard undid
 
@@ -363,27 +391,12 @@ class Tank(Boundary):
         if self.p["wall_pressure"] != "static":
             return None
         pairs = nbrs.pairs(particles.position)
-        if self._own is None:
-            self._own = np.concatenate([self.walls, self.dummies]).astype(np.int64)
-            self._map_offset = np.zeros(len(self._own))
+        if self._map is None:
+            own = np.concatenate([self.walls, self.dummies])
+            self._map = StaticMap(own, len(own) * pairs.index.shape[1] // 2 + 16)
             self._g = np.asarray(self.ctx.gravity_m_s2, float)
-        if self._map_w is None:
-            self._grow_map(len(self._own) * pairs.index.shape[1] // 2 + 16)
-        while True:  # grows (rarely) when the fluid crowds the walls more than ever before
-            m = _static_map(pairs, particles.density, self._own, self.n_fluid, self._g,
-                            self.p["film_fluid_neighbours"], self._map_rows, self._map_cols,
-                            self._map_w, self._map_offset)
-            if m >= 0:
-                break
-            self._grow_map(2 * self._map_w.shape[0])
-        return PressureMap(rows=self._map_rows[:m], cols=self._map_cols[:m],
-                           weights=self._map_w[:m], offset_rows=self._own,
-                           offset=self._map_offset)
-
-    def _grow_map(self, capacity):
-        self._map_rows = np.zeros(capacity, dtype=np.int64)
-        self._map_cols = np.zeros(capacity, dtype=np.int64)
-        self._map_w = np.zeros(capacity)
+        return self._map.compute(pairs, particles.density, self.n_fluid, self._g,
+                                 self.p["film_fluid_neighbours"])
 
     def enforce(self, particles):
         if not self.p["safeguard"]:
