@@ -131,7 +131,8 @@ def test_flume_bottom_pressure_is_hydrostatic_before_the_waves(flume):
 @pytest.mark.xfail(strict=True, reason="after the paddle stops (5.75 s) the water beside its "
                    "face keeps gaining speed (0.2 m/s at 6 s, 0.8 m/s at 8.3 s in the full "
                    "flume) and a few particles cross the face (7 put back by 9.5 s); larger "
-                   "strokes blow up: the moving wall's contact line is an open problem")
+                   "strokes blow up: the ppe scheme is not energy-stable (its standing wave "
+                   "in a plain tank blows up at 7.3 s), the default cannot drive a paddle")
 def test_no_particle_passes_the_paddle(flume):
     res, ds = flume
     assert res.summary["fluid_outside_walls"] == 0
