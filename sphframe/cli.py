@@ -193,6 +193,24 @@ def cmd_plot(args) -> int:
     return plot.main(args)
 
 
+def cmd_paraview(args) -> int:
+    from importlib.resources import files
+
+    from .fileio import write_text
+    from .results import open_run
+
+    run = open_run(args.results)     # a CaseError (exit 2) if it is no results folder
+    if not (run.folder / "particles.pvd").is_file():
+        raise CaseError(str(run.folder / "particles.pvd"), None,
+                        "no frames to show: run with output.writers = [\"vtu\"]")
+    target = run.folder / "paraview_scene.py"
+    write_text(target, files("sphframe").joinpath("paraview_scene.py").read_text())
+    print(f"sphframe: wrote {target}\n"
+          f"  open it:  paraview --script={target}\n"
+          f"  or:       pvpython {target} --screenshot view.png   (headless: xvfb-run -a)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sphframe", description="Incompressible SPH for "
                                  "free-surface flows (three-step ISPH).")
@@ -231,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("name", nargs="?", help="a registered name (a step, law, boundary, writer, "
                                             "scheme or case)")
     pp.set_defaults(func=cmd_plugins)
+    pv = sub.add_parser("paraview", help="write RUN/paraview_scene.py, a ParaView script "
+                        "that opens the run styled (fluid by pressure, walls grey, gauges "
+                        "marked)")
+    pv.add_argument("results", help="a results folder written by `sphframe run`")
+    pv.set_defaults(func=cmd_paraview)
     p = sub.add_parser("plot", help="render results to PNG (snapshots, validation plots)")
     p.add_argument("what", choices=("snapshots", "front", "hydrostatic", "energy", "vmax",
                                     "gauges"),

@@ -101,3 +101,48 @@ def test_paraview_opens_every_kind_of_run_folder(runs, tmp_path):
     assert seen[str(runs["overwritten"])]["series"]["times"] == pytest.approx(
         [0.0, 0.02, 0.04, 0.06, 0.08, 0.1])
     assert np.isfinite(stopped)
+
+
+def test_sphframe_paraview_writes_a_script_that_opens_the_run_styled(tmp_path, capsys):
+    from sphframe import cli
+
+    run = sphframe.run("dam_break", out=str(tmp_path / "run"), tf=0.1,
+                       gauges__front={"type": "elevation", "x_m": 1.5}, **QUICK).out_dir
+    assert cli.main(["paraview", str(run)]) == 0
+    script = run / "paraview_scene.py"
+    assert str(script) in capsys.readouterr().out
+    pvpython, xvfb = shutil.which("pvpython"), shutil.which("xvfb-run")
+    assert pvpython and xvfb, "ParaView is not installed (see the module docstring)"
+    png, report = tmp_path / "scene.png", tmp_path / "scene.json"
+    # run from the repository: the script finds its run folder by its own location
+    r = subprocess.run([xvfb, "-a", pvpython, str(script), "--screenshot", str(png),
+                        "--size", "480", "320", "--report", str(report)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    got = json.loads(report.read_text())
+    last = meshio.read(run / _pvd(run / "particles.pvd")[-1][1])
+    kind = last.point_data["kind"]
+    assert got["time"] == pytest.approx(0.1)
+    assert got["fluid"] == {"representation": "Point Gaussian", "colored_by": "pressure",
+                            "points": int((kind == 0).sum())}
+    assert got["walls"]["representation"] == "Point Gaussian"
+    assert got["walls"]["colored_by"] is None and got["walls"]["color"] == [0.6, 0.6, 0.6]
+    assert got["walls"]["points"] == int((kind != 0).sum())
+    marks = {g["name"]: g for g in got["gauges"]}
+    assert sorted(marks) == ["buchner", "front", "wall_floor"]
+    assert marks["front"]["x_m"] == 1.5 and marks["front"]["y_m"] is None
+    assert (marks["buchner"]["x_m"], marks["buchner"]["y_m"]) == (3.22, 0.12)
+    image = matplotlib.image.imread(png)[..., :3]
+    assert image.shape[:2] == (320, 480) and image.std() > 0.02
+    red = (image[..., 0] > 0.7) & (image[..., 1] < 0.3) & (image[..., 2] < 0.3)
+    assert red.sum() > 20      # the gauge marks are drawn
+
+
+def test_sphframe_paraview_refuses_a_folder_without_frames(tmp_path, capsys):
+    from sphframe import cli
+
+    run = sphframe.run("still_tank", out=str(tmp_path / "run"), tf=0.01,
+                       output__writers=[], **QUICK).out_dir
+    assert cli.main(["paraview", str(run)]) == 2
+    assert "no frames" in capsys.readouterr().err
+    assert cli.main(["paraview", str(tmp_path / "nothing")]) == 2

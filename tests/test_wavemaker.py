@@ -143,25 +143,42 @@ class FollowsPaddle:
                           p.position[:nf, 0].min() - pad.face_m))
 
 
-def test_the_water_moves_with_the_paddle_and_never_passes_it(tmp_path):
+@pytest.mark.parametrize("scheme", ["default", "ppe"])
+def test_the_water_moves_with_the_paddle_and_never_passes_it(tmp_path, scheme):
     probe = FollowsPaddle()
-    res = sphframe.run(_flume(tmp_path), plugins=[probe], out=str(tmp_path / "r"))
+    res = sphframe.run(_flume(tmp_path, scheme={"name": scheme}), plugins=[probe],
+                       out=str(tmp_path / "r"))
     s = res.summary
     assert s["status"] == "completed"
     assert s["boundaries"]["paddle"]["wall_corrections"] == 0
     assert s["fluid_outside_walls"] == 0
     u_pad, u_fluid, gap = np.array(probe.rows).T
     fast = np.abs(u_pad) > 0.5 * np.abs(u_pad).max()
-    # the water beside the face moves with it (measured within 6 %)
+    # the water beside the face moves with it (measured: within 6 % (ppe), 8 % (default))
     assert np.abs(u_fluid[fast] - u_pad[fast]).max() < 0.15 * np.abs(u_pad).max()
     assert gap.min() > 0.25 * 0.04     # never closer than a quarter dx to the face
 
 
-def test_the_default_projection_refuses_a_moving_paddle(tmp_path):
-    case = _flume(tmp_path)
-    case["scheme"] = {"name": "default"}
-    with pytest.raises(sphframe.CaseError, match="boundaries.paddle.*orthogonal projection.*ppe"):
-        sphframe.run(case, out=str(tmp_path / "r"))
+def test_a_fluid_moving_rigidly_with_its_walls_keeps_its_velocity(tmp_path):
+    """The default projection's constraint takes the walls' velocities (B^T M v = column
+    sums . U_wall): give the still tank's fluid and every wall one velocity U, and the
+    projection removes gravity's g dt and nothing else. Without the wall term the walls
+    would stop the fluid's normal motion (measured: rms error 76 % of |U|, 1.6 % with it;
+    what is left is the free surface's share of a vertical motion)."""
+    sim = sphframe.prepare("still_tank", {"out": str(tmp_path), "output.writers": []})
+    p, nf = sim.particles, sim.particles.n_fluid
+    ops = {op.name: op for op in sim.ops}
+    sim.nbrs.build(p.position)
+    u, dt = np.array([0.1, 0.05]), 1e-3
+    p.velocity[:] = u
+    p.velocity[:nf] += np.array(sim.ctx.gravity_m_s2) * dt   # v** after the body force
+    ops["pressure_projection"](p, sim.nbrs, dt)
+    ops["pressure_correction"](p, sim.nbrs, dt)
+    err = np.linalg.norm(p.velocity[:nf] - u, axis=1) / np.linalg.norm(u)
+    assert np.sqrt(np.mean(err ** 2)) < 0.025
+    x = p.position[:nf, 0]
+    side = p.velocity[:nf][x - x.min() < 0.1]          # beside the left wall: its flux
+    assert side[:, 0].mean() == pytest.approx(u[0], rel=0.01)
 
 
 @pytest.mark.parametrize("table,match", [

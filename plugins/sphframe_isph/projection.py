@@ -230,6 +230,55 @@ def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
         out[i] = s * inv_dt - l_const[i]
 
 
+@njit(cache=True, parallel=True)
+def _wall_velocity(pairs, mass, rho, vel, nf, out):
+    """out[k, d]: the velocity component d of the boundaries beside fluid particle k [m/s], an
+    average over its boundary neighbours j weighted by |V_j dW/dx_d|, the weight of each
+    in k's truncated support along d: beside a paddle and the floor, the x-component is the
+    paddle's and the y-component the floor's. Zero with no boundary neighbour. Returns the
+    largest |out| (zero: every boundary in reach is at rest)."""
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
+    dim = rij.shape[2]
+    top = np.zeros(nf)
+    for k in prange(nf):
+        s0 = s1 = s2 = w0 = w1 = w2 = 0.0
+        for n in range(count[k]):
+            j = index[k, n]
+            if j < nf:
+                continue
+            r0, r1, r2 = sph.pair_separation(rij, k, n, dim)
+            f = abs(mass[j] / rho[j] * fk[k, n])
+            a0, a1, a2 = f * abs(r0), f * abs(r1), f * abs(r2)
+            w0 += a0
+            w1 += a1
+            w2 += a2
+            s0 += a0 * vel[j, 0]
+            s1 += a1 * vel[j, 1]
+            if dim > 2:
+                s2 += a2 * vel[j, 2]
+        out[k, 0] = s0 / w0 if w0 > 0.0 else 0.0
+        out[k, 1] = s1 / w1 if w1 > 0.0 else 0.0
+        m = max(abs(out[k, 0]), abs(out[k, 1]))
+        if dim > 2:
+            out[k, 2] = s2 / w2 if w2 > 0.0 else 0.0
+            m = max(m, abs(out[k, 2]))
+        top[k] = m
+    return top.max() if nf > 0 else 0.0
+
+
+@njit(cache=True)
+def _subtract_flux(c, sums, wall_u, inv_dt, mask):
+    """c_k -= (sum_i m_i B_ik) . U_k / dt: the constraint B^T M v = (column sums) . U_wall,
+    which a fluid moving rigidly with its walls meets exactly (see _solve_orthogonal)."""
+    dim = wall_u.shape[1]
+    for k in range(c.shape[0]):
+        if mask[k] != 0:
+            s = 0.0
+            for d in range(dim):
+                s += sums[k, d] * wall_u[k, d]
+            c[k] -= s * inv_dt
+
+
 @njit(cache=True)
 def _interpolation(pairs, mass, rho, nf, i):
     """Coefficients (ok, a, b) of S, the linear-exact kernel interpolation at fluid particle
@@ -442,16 +491,6 @@ class PressureProjection(Operator):
                                 "the pressure_projection step needs boundaries whose pressure "
                                 "is an affine map of the fluid pressure (a tank: "
                                 "wall_pressure = 'static')")
-            if b.max_speed() > 0.0 and self.p["formulation"] == "orthogonal":
-                # its divergence is the adjoint of the gradient, in which no boundary
-                # velocity appears: every wall is impermeable at rest, and a paddle plows
-                # through water that hardly moves (measured: beside it under 10 % of the
-                # paddle's speed); the ppe's divergence takes the wall particles' velocities
-                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
-                                "moves, and the orthogonal projection (pressure_projection."
-                                "formulation = 'orthogonal', the default scheme) holds every "
-                                "boundary at rest; use scheme.name = 'ppe', whose Poisson "
-                                "equation takes the wall velocities")
         nf, n, dim = p.n_fluid, p.n, p.dim
         self.ppe = self.p["formulation"] == "ppe"
         if self.ppe:  # the Poisson matrix: B's rows, one scalar per entry
@@ -468,6 +507,11 @@ class PressureProjection(Operator):
             self.penalty = np.zeros(nf)
             self.target = np.zeros((nf, dim + 1))
             self.g_offset = np.zeros((nf, dim))
+            # moving walls (a paddle): their velocity beside each column, B's column sums
+            self.wall_u = np.zeros((nf, dim))
+            self.col_sums = np.zeros((nf, dim))
+            self.unit = np.zeros((nf, dim + 1))
+            self.sum_d = np.zeros(nf)
         if self.sbp:
             self.correction = SurfaceCorrection(nf, nf * 24)
             # a particle field, so that the particle sort carries them along (not in frames:
@@ -561,6 +605,8 @@ class PressureProjection(Operator):
         sbp = self._assemble_orthogonal(p, pairs, corr, dt)
         weight = p.mass[:nf]
         self.solver.rhs(B, weight, self.target, self.mask, self.c)
+        if _wall_velocity(pairs, p.mass, p.density, p.velocity, nf, self.wall_u) > 0.0:
+            self._wall_flux(B, weight, dt)
         if self.coarse is not None:
             ng = geometric_groups(p.position[:nf], self.mask,
                                   self.p["coarse_cell_over_dx"] * self.ctx.dx_m, self.coarse)
@@ -568,6 +614,20 @@ class PressureProjection(Operator):
         it, res = self.solver.solve(B, weight, self.c, self.x, self.mask, self.p["rtol"],
                                     self.p["max_iterations"], self.coarse)
         return it, res, sbp
+
+    def _wall_flux(self, B, weight, dt):
+        """Moving walls. B^T M v = 0 holds v.n = 0 on every wall, its natural boundary
+        condition; a paddle needs v.n = U.n. The column sums s_k = sum_i m_i B_ik are B^T M
+        of a uniform unit velocity: nonzero where a wall truncates k's support (the free
+        surface's are zeroed by the surface correction), and s_k . U is the flux a wall
+        moving at U pushes through column k. So B^T M v = s_k . U_k (U_k: _wall_velocity),
+        and a fluid moving rigidly with its walls needs no pressure. Two passes over B."""
+        for d in range(self.unit.shape[1] - 1):
+            self.unit[:] = 0.0
+            self.unit[:, d] = 1.0
+            self.solver.rhs(B, weight, self.unit, self.mask, self.sum_d)
+            self.col_sums[:, d] = self.sum_d
+        _subtract_flux(self.c, self.col_sums, self.wall_u, 1.0 / dt, self.mask)
 
     def _solve_ppe(self, p, pairs, corr, dt):
         nf, L = p.n_fluid, self.M

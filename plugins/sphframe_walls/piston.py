@@ -34,16 +34,22 @@ def _place(pos, vel, own, rel_x, face, speed):
 
 
 @njit(cache=True, parallel=True)
-def _push_forward(pos, vel, n_fluid, face, speed, y0, y1, gap):
+def _push_forward(pos, vel, n_fluid, face, speed, y0, y1, gap, contact):
     """Fluid behind the face (within the paddle's height) is put ``gap`` in front of it and
-    moves at least with the paddle. Returns how many were moved."""
+    moves at least with the paddle; returns how many were moved. Fluid in contact, closer
+    than ``contact`` to the face and slower than it, takes the paddle's speed and is not
+    counted: a free-surface particle (P = 0) beside the face is not held by the pressure,
+    and the paddle would otherwise run it over (the flume's corrections were all such)."""
     moved = 0
     for i in prange(n_fluid):
-        if pos[i, 0] < face and y0 <= pos[i, 1] <= y1:
-            pos[i, 0] = face + gap
-            if vel[i, 0] < speed:
+        if y0 <= pos[i, 1] <= y1:
+            if pos[i, 0] < face:
+                pos[i, 0] = face + gap
+                if vel[i, 0] < speed:
+                    vel[i, 0] = speed
+                moved += 1
+            elif pos[i, 0] < face + contact and vel[i, 0] < speed:
                 vel[i, 0] = speed
-            moved += 1
     return moved
 
 
@@ -121,7 +127,8 @@ class Piston(Boundary):
         "film_fluid_neighbours": Param(0, "as the tank's: fluid particles with fewer fluid "
                                           "neighbours give the paddle no pressure", int, ge=0),
         "safeguard": Param(True, "put back fluid particles found behind the paddle face "
-                                 "(counted in summary.json)", bool),
+                                 "(counted in summary.json), and give those within 0.1 dx "
+                                 "of it at least its speed", bool),
     }
 
     def __init__(self, *, params, ctx, name):
@@ -257,7 +264,7 @@ class Piston(Boundary):
             return 0
         moved = _push_forward(particles.position, particles.velocity, self.n_fluid,
                               self.face_m, self._state[1], self.y0, self.y0 + self.height,
-                              0.05 * self.ctx.dx_m)
+                              0.05 * self.ctx.dx_m, 0.1 * self.ctx.dx_m)
         self.corrections += int(moved)
         return int(moved)
 
