@@ -4,7 +4,9 @@
   the orthogonal pressure projection and with the paper's scheme as published;
 * Martin & Moyce (1952), n^2 = 2, a = 2.25 in: surge front Z(T) (experiment);
 * the paper's dam break: arrival at the far wall at t sqrt(g/H) = 2.4-2.5 (experiments, see
-  ../shared/reference/README.md), accepted in [2.2, 2.8].
+  ../shared/reference/README.md), accepted in [2.2, 2.8]; the pressure on its far wall at
+  y = 0.2 H against Buchner (2002): onset t sqrt(g/H) in [2.3, 2.7], and over 3.5 < t* < 5
+  within the experiment's range +- 0.1 rho g H.
 """
 
 from __future__ import annotations
@@ -222,6 +224,44 @@ def test_dam_break_energy_never_rises(dam_break):
     assert e["max_E_over_E0"] <= 1.005, e["max_E_over_E0"]
     assert max(rec.energy) <= 1.005
     assert e["E_over_E0"][-1] < 0.9  # and it does lose energy in the impacts
+
+
+def _buchner(res):
+    """(t sqrt(g/H), p/(rho g H)) of the far-wall probe at y = 0.2 H (the case's "buchner")."""
+    import xarray as xr
+
+    with xr.open_dataset(res.out_dir / "gauges.nc") as ds:
+        p = ds.pressure.sel(probe="buchner").values / (1000.0 * G * 0.6)
+        return ds.time.values * np.sqrt(G / 0.6), p
+
+
+def _reference_buchner():
+    """Buchner (2002): (t sqrt(g/H), p/(rho g H)) at the far wall, y = 0.2 H."""
+    return np.loadtxt(DATA / "buchner_2002_wall_pressure_y0.2H.csv", delimiter=",",
+                      comments="#")
+
+
+@pytest.mark.xfail(strict=True, reason="the default scheme's front is a tongue one or two "
+                   "particles thick at dx = 0.02 m (and 0.01 m): the water reaches 0.2 H on "
+                   "the far wall late, at t sqrt(g/H) = 3.15 (2.95 at dx = 0.01 m), where "
+                   "Buchner's probe rises at 2.5-2.6 (docs/validation.md)")
+def test_dam_break_wall_pressure_onset_is_buchners(dam_break):
+    # onset: the first sample at or above 0.1 rho g H (the experiment: 0.15 at t* = 2.49)
+    t, p = _buchner(dam_break[0])
+    wet = np.flatnonzero(np.nan_to_num(p) >= 0.1)
+    assert wet.size and 2.3 <= t[wet[0]] <= 2.7, t[wet[0]] if wet.size else None
+
+
+@pytest.mark.xfail(strict=True, reason="at dx = 0.02 m the probe reads 0.30-0.49 rho g H over "
+                   "4.2 < t* < 5 and swings by 0.2 between samples, where the experiment "
+                   "holds 0.51-0.56 (docs/validation.md)")
+def test_dam_break_wall_pressure_within_buchners_band(dam_break):
+    # every sample over 3.5 < t* < 5 within the experiment's range over t* +- 0.25, +- 0.1
+    t, p = _buchner(dam_break[0])
+    ref = _reference_buchner()
+    for ts, ps in zip(t[(t > 3.5) & (t < 5.0)], p[(t > 3.5) & (t < 5.0)]):
+        near = ref[np.abs(ref[:, 0] - ts) <= 0.25, 1]
+        assert near.min() - 0.1 <= ps <= near.max() + 0.1, (ts, ps, near.min(), near.max())
 
 
 def test_dam_break_steps_at_dx_0_01(tmp_path):
