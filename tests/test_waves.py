@@ -5,6 +5,7 @@ measurement needs."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ import xarray as xr
 
 import sphframe
 from sphframe import analysis as wa
+
+ROOT = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.validation  # against a named reference
 
@@ -142,3 +145,25 @@ def test_no_particle_passes_the_paddle(flume):
     res, ds = flume
     assert res.summary["fluid_outside_walls"] == 0
     assert res.summary["boundaries"]["paddle"]["wall_corrections"] == 0
+
+
+def test_the_gauge_notebook_runs_on_a_flume_record(flume, monkeypatch):
+    """docs/notebooks/wave_gauges.ipynb, executed as a user would (nbclient) on the flume
+    fixture's gauges.nc: every cell runs, and it finds the four gauges' waves and celerities."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    res, _ = flume
+    path = ROOT / "docs" / "notebooks" / "wave_gauges.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    monkeypatch.setenv("SPHFRAME_RUN", str(res.out_dir))
+    NotebookClient(nb, timeout=300, kernel_name="python3",
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    text = "".join(o.get("text", "") + o.get("data", {}).get("text/plain", "")
+                   for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    for g in ("x7", "x8", "x9", "x10"):
+        assert g in text
+    # at 10.8 s the waves have passed 7-9 m (the last pair may have none yet)
+    assert "x7 -> x8: " in text and "x8 -> x9: " in text and "linear theory" in text
+    assert text.count(" m/s") >= 3
+    assert "<Figure size" in text
