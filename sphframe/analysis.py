@@ -145,12 +145,15 @@ def wave_celerity(eta_a, eta_b, distance_m: float, direction: str = "up") -> flo
 
 
 def incident_reflected(eta_1, eta_2, spacing_m: float, depth_m: float, g: float = G_M_S2,
-                       band=(0.5, 2.0)):
+                       band=(0.5, 2.0), celerity_m_s: float | None = None):
     """Goda & Suzuki (1976): split two gauge records ``spacing_m`` [m] apart (gauge 2
     downstream) into incident and reflected wave trains. Returns an ``xarray.Dataset`` with the
     incident and reflected amplitude spectra and the reflection coefficient
     ``Kr = sqrt(E_r / E_i)`` over the frequencies within ``band`` times the peak frequency,
-    away from the singular spacings (k dx = n pi)."""
+    away from the singular spacings (k dx = n pi). The wavenumbers are linear theory's for
+    ``depth_m``; with ``celerity_m_s`` [m/s] (e.g. measured by :func:`wave_celerity`) they are
+    ``2 pi f / celerity`` instead: a simulation whose waves are a few per cent slow would
+    otherwise put the phase error between the gauges into the split."""
     import xarray as xr
 
     t = np.asarray(eta_1["time"], dtype=float)
@@ -158,7 +161,8 @@ def incident_reflected(eta_1, eta_2, spacing_m: float, depth_m: float, g: float 
     a1 = np.fft.rfft(np.asarray(eta_1, dtype=float) - float(np.mean(eta_1)))
     a2 = np.fft.rfft(np.asarray(eta_2, dtype=float) - float(np.mean(eta_2)))
     f = np.fft.rfftfreq(len(t), dt)
-    k = wavenumber(2.0 * np.pi * f, depth_m, g)
+    k = (wavenumber(2.0 * np.pi * f, depth_m, g) if celerity_m_s is None
+         else 2.0 * np.pi * f / float(celerity_m_s))
     kd = k * spacing_m
     s = np.sin(kd)
     ok = np.abs(s) > 0.1   # k dx away from multiples of pi (Goda & Suzuki's condition)

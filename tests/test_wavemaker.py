@@ -63,6 +63,23 @@ def test_goda_suzuki_recovers_a_known_reflection():
     assert ds.attrs["reflection_coefficient"] == pytest.approx(kr, abs=0.01)
 
 
+def test_goda_suzuki_with_a_measured_celerity_for_slow_waves():
+    # waves 5 % slower than linear theory (a coarse simulation's): with linear k the split
+    # mistakes the phase error between the gauges for reflection; with the waves' own
+    # celerity it recovers the reflection
+    t = np.arange(0.0, 60.0, 0.02)
+    period, kr, spacing = 1.5, 0.1, 1.0
+    w = 2 * math.pi / period
+    c = 0.95 * w / wa.wavenumber(w, H0)
+    k = w / c
+    e1 = np.cos(w * t) + kr * np.cos(w * t + 0.9)
+    e2 = np.cos(w * t - k * spacing) + kr * np.cos(w * t + k * spacing + 0.9)
+    linear = wa.incident_reflected(_series(t, e1), _series(t, e2), spacing, H0)
+    own = wa.incident_reflected(_series(t, e1), _series(t, e2), spacing, H0, celerity_m_s=c)
+    assert own.attrs["reflection_coefficient"] == pytest.approx(kr, abs=0.005)
+    assert abs(linear.attrs["reflection_coefficient"] - kr) > 0.02
+
+
 def test_regular_signal_strokes_from_biesel_and_ramps_in():
     sig = Regular(0.05, 1.5, 2.0, H0)
     assert sig.stroke_m == pytest.approx(0.05 / 1.2696, rel=1e-4)
