@@ -340,10 +340,11 @@ def plot_snapshots(results_dir, output, times=None, dpi: int = 150) -> Path:
     vmax = vmax if vmax > 0 else 1e-12
 
     n = len(picks)
-    ncols = 1 if n == 1 else (2 if span[0] <= 1.5 * span[1] or n > 3 else 1)
+    wide = span[0] > 4.0 * span[1]   # a flume: one column of wide panels, as the paper's Fig. 4
+    ncols = 1 if n == 1 or wide else (2 if span[0] <= 1.5 * span[1] or n > 3 else 1)
     ncols = min(ncols, n)
     nrows = math.ceil(n / ncols)
-    panel_w = 5.0
+    panel_w = 12.0 if wide else 5.0
     panel_h = max(1.6, min(6.0, panel_w * span[1] / span[0])) + 0.6
     fig = _figure(panel_w * ncols + 1.2, panel_h * nrows)
     axes = fig.subplots(nrows, ncols, squeeze=False)
