@@ -53,7 +53,15 @@ class GaugeRecord:
                 self.boundary_vars.append((var, b, key))
         self.enabled = bool(self.columns or self.boundary_vars)
         self.n_values = len(self.columns) + len(self.boundary_vars)
-        self.pending = []       # rows (t, values) not yet written
+        # each gauge's sample goes to these columns (sample index, column)
+        self._slots = [(g, [(k, n) for n, (_, _, h, k) in enumerate(self.columns) if h is g])
+                       for g in gauges]
+        # the last two steps' values, swapped (no allocation in the time loop), and the rows
+        # not yet written (t, values): flushed before they overflow
+        self._ends = np.zeros((2, self.n_values))
+        self._end = 0
+        self._rows = np.zeros((self.flush_every + 16, self.n_values + 1))
+        self.n_pending = 0
         self.written = 0        # records in the file
         self.next_k = 0         # index of the next sampling time
         self.prev = None        # (t, values) of the last step
@@ -61,15 +69,19 @@ class GaugeRecord:
         if resume is not None and self.enabled:
             self._truncate(int(resume["written"]))
             self.next_k = int(resume["next_k"])
-            self.prev = (float(resume["prev_t"]), np.asarray(resume["prev_values"], float))
+            self._ends[self._end] = np.asarray(resume["prev_values"], float)
+            self.prev = (float(resume["prev_t"]), self._ends[self._end])
 
     # ------------------------------------------------------------------ sampling
     def _values(self) -> np.ndarray:
+        """This step's values, in the buffer the last step's are not in."""
         p, nbrs = self.sim.particles, self.sim.nbrs
-        out = np.empty(self.n_values)
-        samples = {id(g): g.sample(p, nbrs) for g in self.gauges}
-        for n, (_, _, g, k) in enumerate(self.columns):
-            out[n] = samples[id(g)][k]
+        self._end = 1 - self._end
+        out = self._ends[self._end]
+        for g, slots in self._slots:
+            sample = g.sample(p, nbrs)
+            for k, n in slots:
+                out[n] = sample[k]
         for n, (_, b, key) in enumerate(self.boundary_vars):
             out[len(self.columns) + n] = b.gauge_values()[key][0]
         return out
@@ -94,7 +106,7 @@ class GaugeRecord:
             return
         t1, v1 = self.sim.t, self._values()
         self._emit(t1, v1)
-        if len(self.pending) >= self.flush_every:
+        if self.n_pending >= self.flush_every:
             self.flush()
 
     def _emit(self, t1, v1):
@@ -104,7 +116,14 @@ class GaugeRecord:
             if ts > t1 + 1e-9 * max(1.0, abs(t1)):
                 break
             w = 0.0 if t1 <= t0 else min(max((ts - t0) / (t1 - t0), 0.0), 1.0)
-            self.pending.append((ts, v0 + w * (v1 - v0)))
+            if self.n_pending == self._rows.shape[0]:
+                self.flush()
+            row = self._rows[self.n_pending]
+            row[0] = ts
+            np.subtract(v1, v0, out=row[1:])
+            row[1:] *= w
+            row[1:] += v0
+            self.n_pending += 1
             self.next_k += 1
         self.prev = (t1, v1)
 
@@ -155,12 +174,12 @@ class GaugeRecord:
 
     def flush(self) -> None:
         """Append the pending records and sync the file."""
-        if not self.enabled or self._nc is None or not self.pending:
+        if not self.enabled or self._nc is None or not self.n_pending:
             return
-        nc, n0, rows = self._nc, self.written, self.pending
-        n1 = n0 + len(rows)
-        values = np.array([r[1] for r in rows])
-        nc["time"][n0:n1] = [r[0] for r in rows]
+        nc, n0 = self._nc, self.written
+        n1 = n0 + self.n_pending
+        values = self._rows[:self.n_pending, 1:]
+        nc["time"][n0:n1] = self._rows[:self.n_pending, 0]
         by_var = {}
         for n, (var, dim, g, _) in enumerate(self.columns):
             by_var.setdefault(var, []).append(n)
@@ -170,7 +189,7 @@ class GaugeRecord:
             nc[var][n0:n1] = values[:, len(self.columns) + n]
         nc.sync()
         self.written = n1
-        self.pending = []
+        self.n_pending = 0
 
     def _truncate(self, n: int) -> None:
         """Keep the first ``n`` records (a resumed run rewrites what came after)."""

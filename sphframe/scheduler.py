@@ -520,19 +520,15 @@ class Simulation:
                 status, cause = "failed", str(error)
             finally:
                 rec.close_bar()
-                try:
-                    gauges.close()
-                except Exception as e:   # keep the first error, if any
-                    if error is None:
-                        status, cause = "failed", f"gauges ({FILE}): {_describe(e)}"
-                        error = PluginFailed(f"gauges ({FILE})", _describe(e))
-                for w in self.writers:
+                closing = [(f"gauges ({FILE})", gauges)]
+                closing += [(f"writer '{w.name}' (close)", w) for w in self.writers]
+                for what, thing in closing:
                     try:
-                        w.close()
+                        thing.close()
                     except Exception as e:   # keep the first error, if any
                         if error is None:
-                            status, cause = "failed", f"writer '{w.name}' (close): {_describe(e)}"
-                            error = PluginFailed(f"writer '{w.name}' (close)", _describe(e))
+                            status, cause = "failed", f"{what}: {_describe(e)}"
+                            error = PluginFailed(what, _describe(e))
         extra["checkpoints"] = {"written": schedule.written, "last_bytes": schedule.bytes,
                                 "write_s": schedule.write_s}
         if status == "aborted":

@@ -10,7 +10,8 @@ pressures are affine maps of the fluid pressure (``Boundary.pressure_map``). Its
 condition ``B^T M (v**/dt - B P - g_e) = 0`` is the discrete pressure Poisson equation with the
 divergence that is the exact adjoint of the gradient: the projection removes precisely the part
 of v** that is a discrete pressure gradient, so it can never add kinetic energy, and the step
-map about rest has no growing mode.
+map about rest has no growing mode. Moving walls (a piston) enter its constraint as
+``B^T M v = s . U_wall``, s the column sums of B (``PressureProjection._wall_flux``).
 
 ``B`` (the gradient as a sparse matrix over the fluid pressures, boundary maps folded in, with
 the grid-scale penalty's row stacked as one more component of each entry) is assembled every
@@ -231,15 +232,14 @@ def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
 
 
 @njit(cache=True, parallel=True)
-def _wall_velocity(pairs, mass, rho, vel, nf, out):
+def _wall_velocity(pairs, mass, rho, vel, nf, out, top):
     """out[k, d]: the velocity component d of the boundaries beside fluid particle k [m/s], an
     average over its boundary neighbours j weighted by |V_j dW/dx_d|, the weight of each
     in k's truncated support along d: beside a paddle and the floor, the x-component is the
     paddle's and the y-component the floor's. Zero with no boundary neighbour. Returns the
-    largest |out| (zero: every boundary in reach is at rest)."""
+    largest |out| (zero: every boundary in reach is at rest); ``top`` (nf,) is scratch."""
     count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
-    top = np.zeros(nf)
     for k in prange(nf):
         s0 = s1 = s2 = w0 = w1 = w2 = 0.0
         for n in range(count[k]):
@@ -269,7 +269,8 @@ def _wall_velocity(pairs, mass, rho, vel, nf, out):
 @njit(cache=True)
 def _subtract_flux(c, sums, wall_u, inv_dt, mask):
     """c_k -= (sum_i m_i B_ik) . U_k / dt: the constraint B^T M v = (column sums) . U_wall,
-    which a fluid moving rigidly with its walls meets exactly (see _solve_orthogonal)."""
+    which a fluid moving rigidly with its walls meets exactly (see PressureProjection.
+    _wall_flux)."""
     dim = wall_u.shape[1]
     for k in range(c.shape[0]):
         if mask[k] != 0:
@@ -512,6 +513,7 @@ class PressureProjection(Operator):
             self.col_sums = np.zeros((nf, dim))
             self.unit = np.zeros((nf, dim + 1))
             self.sum_d = np.zeros(nf)
+            self.wall_top = np.zeros(nf)
         if self.sbp:
             self.correction = SurfaceCorrection(nf, nf * 24)
             # a particle field, so that the particle sort carries them along (not in frames:
@@ -605,7 +607,8 @@ class PressureProjection(Operator):
         sbp = self._assemble_orthogonal(p, pairs, corr, dt)
         weight = p.mass[:nf]
         self.solver.rhs(B, weight, self.target, self.mask, self.c)
-        if _wall_velocity(pairs, p.mass, p.density, p.velocity, nf, self.wall_u) > 0.0:
+        if _wall_velocity(pairs, p.mass, p.density, p.velocity, nf, self.wall_u,
+                          self.wall_top) > 0.0:
             self._wall_flux(B, weight, dt)
         if self.coarse is not None:
             ng = geometric_groups(p.position[:nf], self.mask,

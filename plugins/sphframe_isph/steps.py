@@ -166,6 +166,7 @@ class Viscosity(Operator):
             self.implicit = BackwardEulerViscosity(p.n_fluid, d)
             self.forcing = np.zeros((p.n_fluid, d))
             self._no_gravity = np.zeros(d)
+            self._no_pressure = np.zeros((p.n_fluid, d))   # read when no lag is predicted
             steps = list(self.ctx.case["scheme"]["steps"])
             predict = self.p["implicit_predictor"] == "forces"
             # the accelerations still to come in this time step, which the viscous stress
@@ -213,7 +214,7 @@ class Viscosity(Operator):
         log_mean = self.p["pair_viscosity"] == "logarithmic"
         if self._goes_implicit(p, dt):
             g = self.ctx.gravity_m_s2 if self.gravity_later else self._no_gravity
-            _forcing(g, p["pressure_acceleration"] if self.pressure_lag else self.forcing,
+            _forcing(g, p["pressure_acceleration"] if self.pressure_lag else self._no_pressure,
                      self.pressure_lag, p.n_fluid, self.forcing)
             it, res = self.implicit(pairs, p.mass, p.density, p.velocity, self.forcing,
                                     p["viscosity"],
