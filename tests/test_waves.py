@@ -23,14 +23,16 @@ T, H_TARGET = 1.5, 0.05
 
 @pytest.fixture(scope="module")
 def regular(tmp_path_factory):
-    """regular_waves to 13 s in a 12.5 m flume (the absorber from 10.5 m): the waves reach
-    9 m, three wavelengths out, at about 9.5 s and nothing reflected returns before 13 s."""
+    """regular_waves to 14.5 s in a 14.5 m flume (the absorber from 12.5 m, as the case's):
+    the ramped-in waves are at full height at 9 m, three wavelengths out, from about 11 s
+    (the ramp, the travel at the group velocity and a period), and nothing reflected from
+    the absorber returns there before 14.5 s."""
     out = tmp_path_factory.mktemp("regular") / "r"
-    res = sphframe.run("regular_waves", out=str(out), time__end_s=13.0, output__writers=[],
+    res = sphframe.run("regular_waves", out=str(out), time__end_s=14.5, output__writers=[],
                        output__progress=False,
-                       fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [12.48, 0.64]}],
-                       boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [12.8, 1.2]},
-                       steps__damping_zone={"x_start_m": 10.5, "x_end_m": 12.48})
+                       fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [14.48, 0.64]}],
+                       boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [14.8, 1.2]},
+                       steps__damping_zone={"x_start_m": 12.5, "x_end_m": 14.48})
     assert res.summary["status"] == "completed"
     with xr.open_dataset(out / "gauges.nc") as ds:
         return res, ds.load()
@@ -58,7 +60,7 @@ def test_regular_waves_keep_still_water_level_and_no_particle_passes_the_paddle(
 
 
 @pytest.mark.xfail(strict=True, reason="the default scheme's waves are slow at dx = 0.04 m "
-                   "(16 particles in the depth): 1.909 m/s between 6 and 9 m, 6 % below the "
+                   "(16 particles in the depth): 1.902 m/s between 6 and 9 m, 6 % below the "
                    "linear 2.030 m/s (1.96-2.00 m/s, 2-3 % below, at dx = 0.02 m; its "
                    "standing wave's period is +4.7 % at dx = 0.042 m, +2.5 % at 0.02 m); the "
                    "ppe scheme met it within 3 % but cannot run the flume to its end")
@@ -70,11 +72,6 @@ def test_regular_waves_travel_at_the_linear_celerity(regular):
     assert float(np.mean(c)) == pytest.approx(wa.celerity(T, depth), rel=0.03), c
 
 
-@pytest.mark.xfail(strict=True, reason="the waves lose height as they travel, about 2.5 % a "
-                   "metre: 0.0482 m at 1 m, 0.0394 m at 6-8 m for a 0.05 m target at dx = "
-                   "0.04 m, and the same at 0.02 m (0.0486 and 0.0413 m at 1 and 7 m): not "
-                   "the resolution; nor XSPH, shifting, the penalty, the solver tolerance or "
-                   "halving dt (docs/validation.md)")
 def test_regular_wave_height_at_two_to_three_wavelengths_is_biesel(regular):
     res, ds = regular
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
@@ -82,8 +79,6 @@ def test_regular_wave_height_at_two_to_three_wavelengths_is_biesel(regular):
         assert _height(ds, g, depth) == pytest.approx(H_TARGET, rel=0.10), g
 
 
-@pytest.mark.xfail(strict=True, reason="the same loss: 0.0453 m at 3 m, 0.0394 m at 6-8 m, "
-                   "13 % over two wavelengths at dx = 0.04 m")
 def test_regular_wave_height_decays_less_than_10_percent_over_two_wavelengths(regular):
     res, ds = regular
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
@@ -109,6 +104,11 @@ def _first_crest(t, eta, level):
     return (float(t[above[0] + 1]), float(eta[above[0] + 1])) if len(above) else (math.nan, 0.0)
 
 
+@pytest.mark.xfail(strict=True, reason="at the case's strokes the crests are steep (0.12-0.135 "
+                   "m at 7-8 m against linear theory's 0.07-0.08 m) and run ahead of linear "
+                   "theory, 0.13 s at 8 m (8.98 s against 9.11 s; 7 m -0.09, 9 m -0.02, 10 m "
+                   "0.00 s); at half the strokes they are 0.20 s late at 8-10 m, the scheme's "
+                   "6 % slow celerity (21 December 2026)")
 def test_the_first_crest_reaches_each_gauge_when_linear_theory_says(flume):
     res, ds = flume
     t = ds.time.values

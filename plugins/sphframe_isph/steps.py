@@ -270,19 +270,25 @@ class MoveIntermediate(Operator):
     at rest is then evaluated g dt^2 lower than it is, against fixed walls (5 % of dx at
     dt = 0.01 s, dx = 0.02 m), which an implicit step at large dt feels as a slow drift.
     ``"previous"`` moves with v^n, the same first-order prediction of r^{n+1} that is exact
-    at rest (the default scheme's).
+    at rest (the default scheme's). ``fraction`` theta predicts r* = r^n + theta dt v: with
+    move_final's trapezoidal positions, theta = 1 damps an oscillation of frequency omega by
+    pi omega dt / 2 a period and theta = 1/2 not at all (the wave cases'; docs/method.md).
     """
 
     params = {"velocity": Param("intermediate", "velocity of the prediction: 'intermediate' "
                                 "(v**, the paper) or 'previous' (v^n)", str,
-                                choices=("intermediate", "previous"))}
+                                choices=("intermediate", "previous")),
+              "fraction": Param(1.0, "theta in r* = r^n + theta dt v: 1 the paper's; 1/2 with "
+                                "'previous' makes the step neutral for oscillations, where 1 "
+                                "damps a wave by pi omega dt / 2 a period (docs/method.md)",
+                                gt=0.0, le=1.0)}
     reads = ("position_n", "velocity", "velocity_n")
     writes = ("position",)
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
         v = p.velocity if self.p["velocity"] == "intermediate" else p.velocity_n
-        sph.axpy(p.position, dt, v, a, b)
+        sph.axpy(p.position, self.p["fraction"] * dt, v, a, b)
         return p
 
 
