@@ -542,19 +542,11 @@ def plot_vmax(results_dir, output, dpi: int = 150) -> Path:
 
 # ------------------------------------------------------------------ command line
 def read_gauges(results_dir):
-    """The run's ``gauges.nc`` as an ``xarray.Dataset`` (loaded; a CaseError naming the file
-    if it is missing or unreadable)."""
-    import xarray as xr
-    d = _results_dir(results_dir)
-    path = d / "gauges.nc"
-    if not path.is_file():
-        raise CaseError(str(path), None, "no gauge record: the case has no [gauges.<name>] "
-                                         "tables (or the run wrote none yet)")
-    try:
-        with xr.open_dataset(path) as ds:
-            return ds.load()
-    except (OSError, ValueError) as e:
-        raise CaseError(str(path), None, f"cannot read it: {e}") from None
+    """The run's ``gauges.nc`` as a loaded ``xarray.Dataset`` (:attr:`sphframe.Run.gauges`; a
+    CaseError naming the file if it is missing or unreadable)."""
+    from .results import open_run
+    with open_run(_results_dir(results_dir)) as run:
+        return run.gauges.load()
 
 
 def plot_gauges(results_dir, output, dpi: int = 150) -> Path:

@@ -82,8 +82,12 @@ class Run:
             path = self.folder / "gauges.nc"
             if not path.is_file():
                 raise CaseError(str(path), None, "no gauge record: the case has no "
-                                                 "[gauges.<name>] tables")
-            self._gauges = xr.open_dataset(path)
+                                                 "[gauges.<name>] tables (or the run wrote "
+                                                 "none yet)")
+            try:
+                self._gauges = xr.open_dataset(path)
+            except (OSError, ValueError) as e:
+                raise CaseError(str(path), None, f"cannot read it: {e}") from None
         return self._gauges
 
     @property
