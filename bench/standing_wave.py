@@ -14,7 +14,7 @@ about 1e-4 of the amplitude per period here, so every larger loss is numerical.
 Each scheme runs at its own steps (default, projection and ppe adaptive, the paper's scheme its
 fixed 5e-4 s).
 Uses the ``StandingWave`` plugin of tests/test_validation.py (the test and this study measure
-the same thing). Writes docs/img/standing_wave.png and prints a Markdown table. Never part of
+the same thing). Prints a Markdown table; ``--plot`` draws the centroids. Never part of
 the test run.
 """
 
@@ -51,7 +51,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tf", type=float, default=4.5, help="simulated time [s]")
     ap.add_argument("--schemes", nargs="+", default=["default", "projection", "paper", "ppe"],
                     choices=list(CASES))
-    ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "standing_wave.png"))
+    ap.add_argument("--plot", default=None, metavar="PNG",
+                    help="draw the centroids to this file (docs: docs/img/standing_wave.png)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a case override, as for sphframe run")
     args = ap.parse_args(argv)
@@ -86,6 +87,8 @@ def main(argv=None) -> int:
     for s, n, p, e, loss, w, it in rows:
         print(f"| {s} | {n} | {p:.4f} | {e:+.1f} % | {loss:.1f} % | {w:.1f} | {it} |")
 
+    if args.plot is None:
+        return 0
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -367,6 +367,16 @@ def _fits(length: float, dx: float) -> bool:
     return n >= 1.0 - FIT_TOL and abs(n - round(n)) <= FIT_TOL * max(1.0, n)
 
 
+def _shortest_fitting(dx: float, sides) -> str:
+    """``dx`` with the fewest significant digits (at least 6) that still fits every side, so
+    that the hint can be pasted back as it is."""
+    for digits in range(6, 18):
+        text = f"{dx:.{digits}g}"
+        if all(_fits(s, float(text)) for _, _, s in sides):
+            return text
+    return repr(dx)
+
+
 def _check_blocks_fit(case, src):
     """Refuse a spacing that does not fill every fluid block with whole particles: a stretched
     lattice would carry the wrong mass (rho0 dx^dim per particle)."""
@@ -387,7 +397,7 @@ def _check_blocks_fit(case, src):
                 fit.append(cand)
     near = [c for c in fit if c < dx][-2:] + [c for c in fit if c > dx][:2]
     hint = (f"; spacings near it that fit every block: "
-            f"{', '.join(f'{c:.6g}' for c in near)}" if fit else
+            f"{', '.join(_shortest_fitting(c, sides) for c in near)}" if fit else
             "; no spacing near it fits every block: make the blocks' sides multiples of one "
             "spacing")
     raise CaseError(src, "particles.dx_m",

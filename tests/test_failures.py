@@ -160,6 +160,11 @@ def test_a_spacing_that_does_not_fit_a_block_is_refused_with_ones_that_do(capsys
     assert rc == 2 and len(err.strip().splitlines()) == 1, err
     assert "does not fit fluid.blocks[0]" in err and "17.14 particles" in err
     assert "0.0666667, 0.075" in err
+    # every spacing the hint offers is accepted as it is printed
+    offered = err.split("fit every block: ")[1].split(" (")[0].rstrip().split(", ")
+    assert len(offered) == 4
+    for text in offered:
+        assert cli.main(["check", "dam_break", "--dx", text]) == 0, text
     # a spacing that fits gives the block's exact mass, rho0 x area
     sim = sphframe.prepare("dam_break", {"dx": 0.075})
     assert sim.particles.mass[: sim.particles.n_fluid].sum() == pytest.approx(720.0, rel=1e-12)
