@@ -5,7 +5,8 @@
 
 Prints, per gauge, the mean zero-crossing height once the ramped-in waves have arrived (the
 ramp's end, the travel at the group velocity and one more period) and the mean level; the
-celerity between neighbouring gauges; and the absorber's reflection coefficient by Goda &
+celerity between neighbouring gauges, and by a phase fit over the gauges
+(``sphframe.analysis.phase_celerity``); and the absorber's reflection coefficient by Goda &
 Suzuki's two-gauge split over whole periods (a window of whole periods keeps the spectral
 leakage out of the split) in front of the damping zone, with linear theory's wavenumber and
 with the measured celerity's. Markdown tables, for docs/validation.md.
@@ -73,6 +74,23 @@ def main(argv=None) -> int:
               "against linear theory")
     zone = case.get("steps", {}).get("damping_zone", {}).get("x_start_m")
     front = [g for g in names if zone is None or float(ds.gauge_x.sel(gauge=g)) < zone]
+    # the phase fit over one common window: the gauges from 2 m to 2 m short of the
+    # absorber, from the latest of their starts, over up to four whole periods
+    fit = [g for g in front if 2.0 <= float(ds.gauge_x.sel(gauge=g))
+           and (zone is None or float(ds.gauge_x.sel(gauge=g)) <= zone - 2.0)]
+    if len(fit) >= 2:
+        t_fit = max(start[g] for g in fit)
+        n_fit = min(4, int((float(ds.time[-1]) - t_fit) // period))
+        while n_fit < 2 and len(fit) > 2:  # a short record: the nearer gauges only
+            fit = fit[:-1]
+            t_fit = max(start[g] for g in fit)
+            n_fit = min(4, int((float(ds.time[-1]) - t_fit) // period))
+        if n_fit >= 2:
+            e = ds.eta.sel(gauge=fit).sel(time=slice(t_fit, t_fit + n_fit * period))
+            c_fit = wa.phase_celerity(e, period)
+            print(f"phase fit over {fit[0]}-{fit[-1]}, {n_fit} periods from {t_fit:.2f} s: "
+                  f"{c_fit:.3f} m/s, "
+                  f"{100 * (c_fit / wa.celerity(period, depth) - 1):+.1f} % against linear theory")
     pairs = [(a, b) for a, b in zip(front[:-1], front[1:])][-3:]
     pairs += [(a, b) for a, b in zip(front[:-2], front[2:])][-2:]
     t0 = max(start[b] for _, b in pairs) if pairs else 0.0

@@ -144,6 +144,34 @@ def wave_celerity(eta_a, eta_b, distance_m: float, direction: str = "up") -> flo
     return distance_m / float(np.median(delays))
 
 
+def phase_celerity(eta, period_s: float) -> float:
+    """Celerity [m/s] of a regular wave from the phase of its frequency along several gauges:
+    ``eta`` a DataArray over (``time``, ``gauge``) with the coordinate ``gauge_x`` [m] (as
+    ``gauges.nc`` gives it), over a window the caller chooses (whole periods are taken from
+    its start). The phase of each gauge's Fourier component at 2 pi / ``period_s``, unwrapped
+    along x, is fitted by a straight line, -k x + phi_0, and c = omega / k. Less noisy than
+    zero-crossing delays between neighbouring gauges: it uses every sample of every gauge.
+    A reflected wave of relative amplitude R puts a ripple of period L/2 and size about R on
+    the phase: gauges spanning a wavelength or more average it out (within 1 % at R = 0.1
+    over 1.6 wavelengths)."""
+    omega = 2.0 * np.pi / period_s
+    t = np.asarray(eta["time"], dtype=float)
+    n = int(np.floor((t[-1] - t[0]) / period_s + 1e-9)) if t.size > 1 else 0
+    if n < 1 or eta.sizes.get("gauge", 0) < 2:
+        raise ValueError("phase_celerity needs a whole period at two gauges or more")
+    keep = t <= t[0] + n * period_s + 1e-9
+    x = np.asarray(eta["gauge_x"], dtype=float)
+    order = np.argsort(x)
+    y = np.asarray(eta.transpose("time", "gauge"), dtype=float)[keep][:, order]
+    y = y - y.mean(axis=0)
+    phase = np.unwrap(np.angle(np.exp(-1j * omega * t[keep]) @ y))
+    k = -np.polyfit(x[order], phase, 1)[0]
+    if not k > 0.0:
+        raise ValueError("the phase does not advance along the gauges: no wave travels "
+                         "towards larger x")
+    return float(omega / k)
+
+
 def incident_reflected(eta_1, eta_2, spacing_m: float, depth_m: float, g: float = G_M_S2,
                        band=(0.5, 2.0), celerity_m_s: float | None = None):
     """Goda & Suzuki (1976): split two gauge records ``spacing_m`` [m] apart (gauge 2

@@ -52,6 +52,36 @@ def test_linear_elevation_of_a_sinusoidal_paddle_is_biesel_and_dispersion():
     assert lag % period == pytest.approx(period / 4, abs=0.02)
 
 
+def test_phase_celerity_recovers_a_wave_train_over_gauges_spanning_wavelengths():
+    # a progressive wave at 0.95 of linear celerity with a second harmonic, over gauges 5 m
+    # apart in all (1.6 wavelengths: the phase wraps), sampled off whole periods: the fit
+    # recovers c to 0.1 %; 10 % reflected puts a ripple of period L/2 on the phase, and the
+    # fit over these gauges is then within 1 %
+    period, w = 1.5, 2 * math.pi / 1.5
+    c_true = 0.95 * wa.celerity(period, H0)
+    k = w / c_true
+    t = np.arange(3.3, 17.9, 0.01)
+    x = np.arange(2.0, 7.5, 1.0)
+    eta = (0.025 * np.cos(k * x[None, :] - w * t[:, None])
+           + 0.003 * np.cos(2 * (k * x[None, :] - w * t[:, None])))
+    reflected = 0.0025 * np.cos(k * x[None, :] + w * t[:, None] + 0.4)
+
+    def gauges(e):
+        return xr.DataArray(e, dims=("time", "gauge"),
+                            coords={"time": t, "gauge": [f"x{v:g}" for v in x],
+                                    "gauge_x": ("gauge", x)})
+
+    assert wa.phase_celerity(gauges(eta), period) == pytest.approx(c_true, rel=1e-3)
+    da = gauges(eta + reflected)
+    assert wa.phase_celerity(da, period) == pytest.approx(c_true, rel=1e-2)
+    with pytest.raises(ValueError, match="no wave travels"):
+        wa.phase_celerity(da.assign_coords(gauge_x=("gauge", -x)), period)
+    with pytest.raises(ValueError, match="two gauges"):
+        wa.phase_celerity(da.isel(gauge=[0]), period)
+    with pytest.raises(ValueError, match="a whole period"):
+        wa.phase_celerity(da.sel(time=slice(20.0, None)), period)
+
+
 def test_goda_suzuki_recovers_a_known_reflection():
     t = np.arange(0.0, 60.0, 0.02)
     period, kr, spacing = 1.5, 0.25, 0.6
