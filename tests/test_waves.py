@@ -62,8 +62,10 @@ def test_regular_waves_keep_still_water_level_and_no_particle_passes_the_paddle(
 @pytest.mark.xfail(strict=True, reason="the default scheme's waves are slow at dx = 0.04 m "
                    "(16 particles in the depth): 1.902 m/s between 6 and 9 m, 6 % below the "
                    "linear 2.030 m/s (1.96-2.00 m/s, 2-3 % below, at dx = 0.02 m; its "
-                   "standing wave's period is +4.7 % at dx = 0.042 m, +2.5 % at 0.02 m); the "
-                   "ppe scheme met it within 3 % but cannot run the flume to its end")
+                   "standing wave's period is +4.7 % at dx = 0.042 m, +2.5 % at 0.02 m: the "
+                   "gradient next to the free surface is exact for linear pressure only, "
+                   "docs/method.md 'Dispersion at the free surface'); the ppe scheme met it "
+                   "within 3 % but cannot run the flume to its end")
 def test_regular_waves_travel_at_the_linear_celerity(regular):
     res, ds = regular
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
@@ -83,6 +85,27 @@ def test_regular_wave_height_decays_less_than_10_percent_over_two_wavelengths(re
     res, ds = regular
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
     assert _height(ds, "x9", depth) > 0.9 * _height(ds, "x3", depth)
+
+
+def test_regular_waves_at_dx_0_02_travel_within_3_percent_of_the_linear_celerity(tmp_path):
+    # the same waves at twice the resolution (32 particles in the depth) in an 8.5 m flume
+    # (the absorber from 6.5 m) to 10.5 s: the phase of the 1.5 s component along the gauges
+    # at 2-4 m over the two periods after the full-height waves reach 4 m (7.4-10.4 s).
+    # The default's free-surface dispersion error is of first order in dx: -4.7, -2.7 and
+    # -1.5 % at dx = 0.04, 0.02 and 0.01 m in the 12.5 m flume (docs/validation.md), -2.8 %
+    # here; at dx = 0.04 m the test above is a strict xfail
+    out = tmp_path / "r"
+    res = sphframe.run("regular_waves", out=str(out), dx=0.02, time__end_s=10.5,
+                       output__writers=[], output__progress=False,
+                       fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [8.5, 0.64]}],
+                       boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [8.82, 1.2]},
+                       steps__damping_zone={"x_start_m": 6.5, "x_end_m": 8.5})
+    depth = res.case["boundaries"]["paddle"]["water_depth_m"]
+    t0 = 2 * T + 4.0 / wa.group_velocity(T, depth) + T
+    with xr.open_dataset(out / "gauges.nc") as ds:
+        eta = ds.eta.sel(gauge=["x2", "x3", "x4"]).sel(time=slice(t0, t0 + 2 * T)).load()
+    c = wa.phase_celerity(eta, T)
+    assert c == pytest.approx(wa.celerity(T, depth), rel=0.03), c
 
 
 @pytest.fixture(scope="module")
