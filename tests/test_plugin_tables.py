@@ -49,6 +49,22 @@ def test_two_writers_of_one_type_write_side_by_side(tmp_path):
     assert np.array_equal(a.point_data["pressure"], b.point_data["pressure"])
 
 
+def test_uncompressed_frames_hold_the_same_arrays(tmp_path):
+    case = _dam_break()
+    case["output"]["writers"] = ["vtu", "raw"]
+    case["writers"] = {"raw": {"type": "vtu", "basename": "raw", "compression": "none"}}
+    out = tmp_path / "r"
+    sphframe.run(case, out=str(out))
+    import meshio
+    zipped, raw = out / "frames" / "particles_00002.vtu", out / "frames" / "raw_00002.vtu"
+    a, b = meshio.read(zipped), meshio.read(raw)
+    assert a.point_data.keys() == b.point_data.keys()
+    for name in a.point_data:
+        assert np.array_equal(a.point_data[name], b.point_data[name]), name
+    assert b"compressor" in zipped.read_bytes()[:400] and b"compressor" not in raw.read_bytes()[:400]
+    assert raw.stat().st_size > zipped.stat().st_size
+
+
 def test_an_unknown_type_names_the_key():
     case = _dam_break()
     case["boundaries"] = {"basin": {"type": "tnak", "size_m": [3.22, 2.0]}}

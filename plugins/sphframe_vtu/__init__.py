@@ -30,7 +30,10 @@ class VTUWriter(Writer):
 
     params = {
         "exclude": Param([], "particle fields not to write", list, item=str),
-        "binary": Param(True, "compressed binary arrays (false: ASCII, for debugging)", bool),
+        "binary": Param(True, "binary arrays (false: ASCII, for debugging)", bool),
+        "compression": Param("zlib", "binary arrays compressed with zlib (about half the size; "
+                             "about 40 ms a frame of 8 500 particles) or 'none' (5 ms)", str,
+                             choices=("zlib", "none")),
         "basename": Param("particles", "file names: frames/<basename>_NNNNN.vtu indexed by "
                           "<basename>.pvd (give each of several VTU writers its own)", str),
     }
@@ -72,7 +75,8 @@ class VTUWriter(Writer):
         name = f"{base}_{label}.vtu" if label else f"{base}_{len(self.entries):05d}.vtu"
         path = self.frames_dir / name
         with atomic_path(path) as tmp:
-            meshio.write(tmp, mesh, file_format="vtu", binary=self.p["binary"])
+            meshio.write(tmp, mesh, file_format="vtu", binary=self.p["binary"],
+                         compression=None if self.p["compression"] == "none" else "zlib")
         if label:
             self._write_pvd(f"{base}_{label}.pvd", [(float(t), f"frames/{name}")])
             return
