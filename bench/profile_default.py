@@ -1,8 +1,10 @@
 """Where the default scheme's time step goes: milliseconds a step per operator and per part of
-the pressure projection, in the dam break between two times. Never part of the tests.
+the pressure projection, in a case (the dam break unless ``--case``) between two times. Never
+part of the tests.
 
     python bench/profile_default.py                       # dx = 0.01 m, t = 0.3 -> 0.5 s
     python bench/profile_default.py --dx 0.005 --from 0.2 --to 0.3
+    python bench/profile_default.py --case wave_flume --dx 0.04 --from 3 --to 5
 
 The run is taken to ``--from`` first (compiling and warming the code), then every step to
 ``--to`` is timed, with a wall-clock timer around each step operator and around the parts
@@ -62,7 +64,10 @@ def _step_timer(fn, totals):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default="dam_break", help="a bundled case or a case file")
     ap.add_argument("--dx", type=float, default=0.01, help="particle spacing [m]")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a case override, as for sphframe run")
     ap.add_argument("--from", dest="t0", type=float, default=0.3, help="start timing at [s]")
     ap.add_argument("--to", dest="t1", type=float, default=0.5, help="stop at [s]")
     ap.add_argument("--threads", type=int, default=2)
@@ -71,8 +76,11 @@ def main(argv=None):
     for obj, name, label in PARTS:
         setattr(obj, name, _timed(getattr(obj, name), label, totals))
     numba.set_num_threads(a.threads)
-    sim = prepare("dam_break", {"dx": a.dx, "tf": a.t1, "threads": a.threads,
-                                "output.writers": [], "output.progress": False})
+    from sphframe.case import parse_value
+
+    over = {k: parse_value(v) for k, v in (kv.split("=", 1) for kv in a.set)}
+    sim = prepare(a.case, {"dx": a.dx, "tf": a.t1, "threads": a.threads,
+                           "output.writers": [], "output.progress": False, **over})
     for cls in {type(op) for op in sim.ops}:  # calls go through the class: label by name
         cls.__call__ = _step_timer(cls.__call__, totals)
 
@@ -89,7 +97,7 @@ def main(argv=None):
     n = sim.step - step0
     wall = time.perf_counter() - t_start
     pp = next(op for op in sim.ops if op.name == "pressure_projection")
-    print(f"dam break, dx = {a.dx} m, {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
+    print(f"{a.case}, dx = {a.dx} m, {sim.particles.n} particles ({sim.particles.n_fluid} fluid), "
           f"{a.threads} threads: {n} steps from t = {a.t0} to {a.t1} s, "
           f"{1e3 * wall / n:.1f} ms a step; last step: CG {pp._last[0]} iterations, "
           f"correction {pp._last[2]}\n")
