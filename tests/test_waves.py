@@ -100,10 +100,12 @@ def test_regular_waves_at_dx_0_02_travel_within_3_percent_of_the_linear_celerity
                        fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [8.5, 0.64]}],
                        boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [8.82, 1.2]},
                        steps__damping_zone={"x_start_m": 6.5, "x_end_m": 8.5})
+    assert res.summary["status"] == "completed"
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
     t0 = 2 * T + 4.0 / wa.group_velocity(T, depth) + T
     with xr.open_dataset(out / "gauges.nc") as ds:
         eta = ds.eta.sel(gauge=["x2", "x3", "x4"]).sel(time=slice(t0, t0 + 2 * T)).load()
+    assert float(eta.time[-1] - eta.time[0]) > 2 * T - 0.02  # two whole periods recorded
     c = wa.phase_celerity(eta, T)
     assert c == pytest.approx(wa.celerity(T, depth), rel=0.03), c
 
