@@ -156,10 +156,12 @@ def phase_celerity(eta, period_s: float) -> float:
     over 1.6 wavelengths)."""
     omega = 2.0 * np.pi / period_s
     t = np.asarray(eta["time"], dtype=float)
-    n = int(np.floor((t[-1] - t[0]) / period_s + 1e-9)) if t.size > 1 else 0
+    # N samples dt apart stand for N dt of record: n whole periods are the first n T / dt
+    dt = (t[-1] - t[0]) / (t.size - 1) if t.size > 1 else 0.0
+    n = int(np.floor(t.size * dt / period_s + 1e-6)) if t.size > 1 else 0
     if n < 1 or eta.sizes.get("gauge", 0) < 2:
         raise ValueError("phase_celerity needs a whole period at two gauges or more")
-    keep = t <= t[0] + n * period_s + 1e-9
+    keep = np.arange(t.size) < int(round(n * period_s / dt))
     x = np.asarray(eta["gauge_x"], dtype=float)
     order = np.argsort(x)
     y = np.asarray(eta.transpose("time", "gauge"), dtype=float)[keep][:, order]

@@ -91,9 +91,9 @@ def test_regular_waves_at_dx_0_02_travel_within_3_percent_of_the_linear_celerity
     # the same waves at twice the resolution (32 particles in the depth) in an 8.5 m flume
     # (the absorber from 6.5 m) to 10.5 s: the phase of the 1.5 s component along the gauges
     # at 2-4 m over the two periods after the full-height waves reach 4 m (7.4-10.4 s).
-    # The default's free-surface dispersion error is of first order in dx: -4.7, -2.7 and
-    # -1.5 % at dx = 0.04, 0.02 and 0.01 m in the 12.5 m flume (docs/validation.md), -2.8 %
-    # here; at dx = 0.04 m the test above is a strict xfail
+    # The default's free-surface dispersion error shrinks with dx: -5.1, -2.8 and -2.0 % at
+    # dx = 0.04, 0.02 and 0.01 m in the 12.5 m flume (docs/validation.md), -2.65 % here; at
+    # dx = 0.04 m the test above is a strict xfail
     out = tmp_path / "r"
     res = sphframe.run("regular_waves", out=str(out), dx=0.02, time__end_s=10.5,
                        output__writers=[], output__progress=False,
@@ -105,7 +105,8 @@ def test_regular_waves_at_dx_0_02_travel_within_3_percent_of_the_linear_celerity
     t0 = 2 * T + 4.0 / wa.group_velocity(T, depth) + T
     with xr.open_dataset(out / "gauges.nc") as ds:
         eta = ds.eta.sel(gauge=["x2", "x3", "x4"]).sel(time=slice(t0, t0 + 2 * T)).load()
-    assert float(eta.time[-1] - eta.time[0]) > 2 * T - 0.02  # two whole periods recorded
+    dt = float(eta.time[1] - eta.time[0])
+    assert eta.time.size * dt == pytest.approx(2 * T, abs=1.01 * dt)  # two periods of samples
     c = wa.phase_celerity(eta, T)
     assert c == pytest.approx(wa.celerity(T, depth), rel=0.03), c
 
