@@ -78,19 +78,16 @@ def main(argv=None) -> int:
     # absorber, from the latest of their starts, over up to four whole periods
     fit = [g for g in front if 2.0 <= float(ds.gauge_x.sel(gauge=g))
            and (zone is None or float(ds.gauge_x.sel(gauge=g)) <= zone - 2.0)]
-    if len(fit) >= 2:
-        t_fit = max(start[g] for g in fit)
+    for m in range(len(fit), 1, -1):  # a short record: the nearer gauges only
+        t_fit = max(start[g] for g in fit[:m])
         n_fit = min(4, int((float(ds.time[-1]) - t_fit) // period))
-        while n_fit < 2 and len(fit) > 2:  # a short record: the nearer gauges only
-            fit = fit[:-1]
-            t_fit = max(start[g] for g in fit)
-            n_fit = min(4, int((float(ds.time[-1]) - t_fit) // period))
         if n_fit >= 2:
-            e = ds.eta.sel(gauge=fit).sel(time=slice(t_fit, t_fit + n_fit * period))
+            e = ds.eta.sel(gauge=fit[:m]).sel(time=slice(t_fit, t_fit + n_fit * period))
             c_fit = wa.phase_celerity(e, period)
-            print(f"phase fit over {fit[0]}-{fit[-1]}, {n_fit} periods from {t_fit:.2f} s: "
+            print(f"phase fit over {fit[0]}-{fit[m - 1]}, {n_fit} periods from {t_fit:.2f} s: "
                   f"{c_fit:.3f} m/s, "
                   f"{100 * (c_fit / wa.celerity(period, depth) - 1):+.1f} % against linear theory")
+            break
     pairs = [(a, b) for a, b in zip(front[:-1], front[1:])][-3:]
     pairs += [(a, b) for a, b in zip(front[:-2], front[2:])][-2:]
     t0 = max(start[b] for _, b in pairs) if pairs else 0.0

@@ -37,6 +37,17 @@ G = 9.81
 WIDTH_M, AMPLITUDE_M = 1.0, 0.01
 
 
+def _displace(p) -> float:
+    """Move the fluid up into the mode at rest (module docstring); returns the depth d [m]."""
+    nf = p.n_fluid
+    depth = float(p.position[:nf, 1].max())
+    k = np.pi / WIDTH_M
+    x, y = p.position[:nf, 0], p.position[:nf, 1]
+    p.position[:nf, 1] += AMPLITUDE_M * np.cos(k * x) * np.sinh(k * y) / np.sinh(k * depth)
+    p.velocity[:nf] = 0.0
+    return depth
+
+
 class _Displaced:
     """Test plugin: displaces the fluid into the mode at rest, keeps the first step's
     acceleration and positions."""
@@ -46,13 +57,7 @@ class _Displaced:
 
     @sphframe.hookimpl
     def sphframe_run_start(self, sim):
-        p = sim.particles
-        nf = p.n_fluid
-        self.depth = float(p.position[:nf, 1].max())
-        k = np.pi / WIDTH_M
-        x, y = p.position[:nf, 0], p.position[:nf, 1]
-        p.position[:nf, 1] += AMPLITUDE_M * np.cos(k * x) * np.sinh(k * y) / np.sinh(k * self.depth)
-        p.velocity[:nf] = 0.0
+        self.depth = _displace(sim.particles)
 
     @sphframe.hookimpl
     def sphframe_step_end(self, sim):
@@ -93,11 +98,8 @@ def gradient_ratios(dx: float, scheme: str, over: dict, layers: int = 6) -> list
                                  **over})
     p = sim.particles
     nf = p.n_fluid
-    d = float(p.position[:nf, 1].max())
+    d = _displace(p)
     k = np.pi / WIDTH_M
-    x0, y0 = p.position[:nf, 0], p.position[:nf, 1]
-    p.position[:nf, 1] += AMPLITUDE_M * np.cos(k * x0) * np.sinh(k * y0) / np.sinh(k * d)
-    p.velocity[:nf] = 0.0
     sim.advance(sim.next_dt(0.01))
     op = next(o for o in sim.ops if o.name == "pressure_projection")
     B, mask, rho = op.M, op.mask, float(sim.case["fluid"]["rho0_kg_m3"])

@@ -158,7 +158,7 @@ def phase_celerity(eta, period_s: float) -> float:
     t = np.asarray(eta["time"], dtype=float)
     # N samples dt apart stand for N dt of record: n whole periods are the first n T / dt
     dt = (t[-1] - t[0]) / (t.size - 1) if t.size > 1 else 0.0
-    n = int(np.floor(t.size * dt / period_s + 1e-6)) if t.size > 1 else 0
+    n = int(np.floor(t.size * dt / period_s + 1e-6))
     if n < 1 or eta.sizes.get("gauge", 0) < 2:
         raise ValueError("phase_celerity needs a whole period at two gauges or more")
     keep = np.arange(t.size) < int(round(n * period_s / dt))
