@@ -15,6 +15,7 @@ from .params import REQUIRED, Param
 from .particles import DUMMY, FLUID, KIND_NAMES, WALL, Particles
 from .plugins import Plugins, hookimpl
 from .results import Run, open_run
+from .sweeps import sweep
 
 __version__ = "0.1.0"
 
@@ -24,5 +25,5 @@ __all__ = [
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
     "Writer", "Gauge",
     "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
-    "Plugins", "hookimpl", "linalg", "operators", "open_run", "Run",
+    "Plugins", "hookimpl", "linalg", "operators", "open_run", "Run", "sweep",
 ]

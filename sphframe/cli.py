@@ -1,4 +1,4 @@
-"""The command line: ``sphframe run | cases | plugins | plot``.
+"""The command line: ``sphframe run | check | sweep | cases | plugins | paraview | plot``.
 
 Exit codes (also in docs/user-guide.md):
 
@@ -28,6 +28,13 @@ def _overrides(args) -> dict:
             out[key] = v
             if flag == "dt":   # a given step is a fixed step
                 out["time.step"] = "fixed"
+    out.update(_set_overrides(args))
+    return out
+
+
+def _set_overrides(args) -> dict:
+    """The ``--set KEY=VALUE`` items as dotted keys."""
+    out = {}
     for item in args.set or []:
         k, eq, v = item.partition("=")
         if not eq or not k.strip():
@@ -104,6 +111,26 @@ def cmd_run(args) -> int:
     print(f"sphframe: done: {s['steps']} steps in {s['wall_s']:.1f} s "
           f"({s['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s){where}", file=sys.stderr)
     return 0
+
+
+def cmd_sweep(args) -> int:
+    from pathlib import Path
+
+    from .sweeps import parse_values, sweep
+    vary = {}
+    for item in args.vary:
+        k, eq, v = item.partition("=")
+        if not eq or not k.strip():
+            raise CaseError("--vary", None, f"{item!r} is not KEY=V1,V2,..., e.g. "
+                                            "--vary particles.dx_m=0.02,0.01")
+        if k.strip() in vary:
+            raise CaseError("--vary", k.strip(), "is varied twice")
+        vary[k.strip()] = parse_values(v.strip(), f"--vary {k.strip()}")
+    out = args.out or str(Path("results") / f"sweep_{Path(str(args.case)).stem}")
+    ds = sweep(args.case, vary, zipped=args.zip, out=out, scheduler=args.scheduler,
+               workers=args.workers, threads=args.threads, overrides=_set_overrides(args),
+               overwrite=args.overwrite)
+    return 0 if all(s == "completed" for s in ds.status.values.ravel()) else 1
 
 
 def cmd_check(args) -> int:
@@ -233,6 +260,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", metavar="RUN_DIR",
                    help="continue a stopped run from its newest checkpoint")
     r.set_defaults(func=cmd_run)
+    w = sub.add_parser("sweep", help="run a case for every combination of the values of some "
+                       "keys, on Dask (a local cluster, or --scheduler), gathered in "
+                       "sweep.nc; exit 1 if a member did not complete")
+    w.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")
+    w.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+                   help="a case key and its values, e.g. --vary particles.dx_m=0.02,0.01 "
+                        "(repeatable: the Cartesian product of all)")
+    w.add_argument("--zip", action="store_true",
+                   help="take the --vary values side by side instead of every combination "
+                        "(as many values each)")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running dask.distributed scheduler, e.g. tcp://10.0.0.5:8786 "
+                        "(default: a local cluster of this machine's cores)")
+    w.add_argument("--workers", type=int,
+                   help="local cluster: worker processes (default: one per core, at most one "
+                        "per member)")
+    w.add_argument("--threads", type=int,
+                   help="numba threads per member (default: the cores shared among the "
+                        "workers' task threads)")
+    w.add_argument("--out", help="the sweep's folder (default results/sweep_<case>)")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="set a case key in every member (repeatable)")
+    w.add_argument("--overwrite", action="store_true",
+                   help="clear the folder first (without it, the same sweep again reuses its "
+                        "completed members and resumes the others)")
+    w.set_defaults(func=cmd_sweep)
     c = sub.add_parser("check", help="validate a case and build its particles without "
                        "running it or writing anything (exit 0 valid, 2 not)")
     c.add_argument("case", help="path to a TOML case file, or a name from `sphframe cases`")

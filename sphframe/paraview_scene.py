@@ -54,9 +54,12 @@ def _kind_range(reader, lo, hi):
 
 
 def _gauges(case):
-    """(name, type, x, y or None) of every [gauges.<name>] table of the resolved case."""
+    """(name, type, x, y or None) of every [gauges.<name>] table of the resolved case that
+    has a position (a surge front has none)."""
     out = []
     for name, table in sorted(case.get("gauges", {}).items()):
+        if "x_m" not in table:
+            continue
         y = table.get("y_m")
         out.append((name, table["type"], float(table["x_m"]), None if y is None else float(y)))
     return out

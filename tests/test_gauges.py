@@ -13,7 +13,7 @@ import xarray as xr
 import sphframe
 from helpers_lattice import square_lattice
 from sphframe.kernels import Kernel
-from sphframe_gauges import _surface
+from sphframe_gauges import Front, _surface
 
 DX = 0.02
 
@@ -48,6 +48,24 @@ def test_elevation_follows_a_tilted_surface(degrees):
 
 def test_elevation_far_from_the_water_is_nan():
     assert math.isnan(_surface_of(square_lattice(10, DX), 3.0))
+
+
+def _front(pos, **params):
+    from types import SimpleNamespace
+    g = Front(params={"direction": "+x", "y_max_m": None, **params},
+              ctx=SimpleNamespace(dx_m=DX), name="front")
+    return g.sample(SimpleNamespace(position=np.ascontiguousarray(pos), n_fluid=len(pos)),
+                    None)[0]
+
+
+def test_front_is_the_lattice_edge_below_its_height():
+    pos = square_lattice(10, DX) + [0.3, 0.0]     # 0.2 m x 0.2 m from x = 0.3 m
+    assert _front(pos) == pytest.approx(0.5, abs=1e-12)
+    assert _front(pos, direction="-x") == pytest.approx(0.3, abs=1e-12)
+    splash = np.vstack([pos, [[0.9, 0.6]]])          # a drop ahead of the front, above it
+    assert _front(splash) == pytest.approx(0.9 + DX / 2)
+    assert _front(splash, y_max_m=0.3) == pytest.approx(0.5, abs=1e-12)
+    assert math.isnan(_front(pos, y_max_m=-1.0))
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,10 @@
   sum_j V_j W over fluid particles; NaN where no fluid lies within the support (a dry
   probe) or the fluid covers under ``min_coverage`` of it.
 * ``velocity_probe`` — u, v at (x, y) [m/s], the same average of the velocity.
+* ``front`` — the surge front x_f(t) [m]: the largest x of the fluid particles (below
+  ``y_max_m``) plus half a spacing, the particle's own extent, so a block at rest reads its
+  edge; with ``direction = "-x"`` the smallest x minus half a spacing. Martin & Moyce's
+  (1952) front on a dry floor.
 """
 
 from __future__ import annotations
@@ -87,6 +91,16 @@ def _average(pos, mass, rho, n_fluid, x, y, values, support, kern, out):
         for c in range(k):
             out[c] /= s
     return s
+
+
+@njit(cache=True)
+def _extreme_x(pos, n_fluid, y_max, sign):
+    """max over the fluid below ``y_max`` of sign * x (-inf if none)."""
+    best = -np.inf
+    for j in range(n_fluid):
+        if pos[j, 1] < y_max:
+            best = max(best, sign * pos[j, 0])
+    return best
 
 
 def _still_water(ctx):
@@ -180,8 +194,31 @@ class VelocityProbe(_Probe):
         return self._sample(p, p.velocity)
 
 
+class Front(Gauge):
+    """The surge front x_f(t) [m]: the fluid's largest x plus dx/2 (``direction = "+x"``) or
+    its smallest x minus dx/2 (``"-x"``), over the particles below ``y_max_m``."""
+
+    dimension = "front"
+    variables = {"front_x": {"units": "m", "long_name": "surge front position (the fluid's "
+                                                        "extreme x and half a spacing)"}}
+    params = {
+        "direction": Param("+x", "the way the front moves", choices=("+x", "-x")),
+        "y_max_m": Param(None, "only the fluid below this height counts [m] (a splash above "
+                               "the front does not); default: all of it"),
+    }
+
+    def sample(self, p, nbrs):
+        sign = 1.0 if self.p["direction"] == "+x" else -1.0
+        y_max = math.inf if self.p["y_max_m"] is None else float(self.p["y_max_m"])
+        best = _extreme_x(p.position, p.n_fluid, y_max, sign)
+        if not math.isfinite(best):
+            return (math.nan,)
+        return (sign * (best + 0.5 * self.ctx.dx_m),)
+
+
 @hookimpl
 def sphframe_register_gauges(registry):
     registry.add("elevation", Elevation)
     registry.add("pressure_probe", PressureProbe)
     registry.add("velocity_probe", VelocityProbe)
+    registry.add("front", Front)

@@ -1,0 +1,558 @@
+"""Parameter sweeps: one case run many times with other values of some of its keys, on Dask.
+
+A sweep is the Cartesian product of the values given for each varied key, or, zipped, the
+values taken side by side. Every member is an ordinary run (:func:`sphframe.run`) in its own
+folder ``OUT/members/NNN_<key=value ...>`` with its own checkpoints, executed as one Dask task:
+on a local cluster of this machine's cores by default, or on an existing ``dask.distributed``
+cluster when given its scheduler's address. Nothing here knows any physics: a member is the
+case, a few dotted keys set, and a folder.
+
+* A member whose worker is lost is run again by Dask (up to the scheduler's
+  ``distributed.scheduler.allowed-failures``); it finds its folder and resumes from the newest
+  checkpoint (:func:`sphframe.resume`) rather than starting again. Running the same sweep
+  again in the same folder reuses the completed members and resumes the interrupted ones.
+* A member that fails (its run blows up, a plugin raises, its values are invalid) is recorded
+  with its error; the others go on.
+* At the end every member's ``summary.json`` and ``gauges.nc`` are gathered into
+  ``OUT/sweep.nc`` (:func:`gather`): one dimension per varied key, named by the dotted key,
+  with the values as its coordinate, and the members' ``status`` and ``error`` on those
+  dimensions.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from .case import _toml_value, parse_value
+from .errors import CaseError
+
+#: the folder of the members, under the sweep's folder
+MEMBERS = "members"
+#: the sweep's plan, written before anything runs: what a rerun must match to reuse members
+PLAN = "sweep.json"
+#: the gathered records
+GATHERED = "sweep.nc"
+#: member statuses besides a run's own (completed, aborted, failed, interrupted)
+INVALID, LOST = "invalid", "lost"
+
+
+# ------------------------------------------------------------------ the plan
+def parse_values(text: str, key: str = "--vary") -> list:
+    """The values of ``--vary KEY=V1,V2,...``: each in TOML syntax where it parses (numbers,
+    ``true``, quoted strings, ``[lists]``), else the bare text. Raises :class:`CaseError` if
+    there is none."""
+    whole = parse_value(f"[{text}]")
+    if isinstance(whole, list):
+        values = whole
+    else:   # bare words: split at the commas outside brackets and quotes
+        values, depth, quote, start = [], 0, "", 0
+        for i, ch in enumerate(text + ","):
+            if quote:
+                quote = "" if ch == quote else quote
+            elif ch in "\"'":
+                quote = ch
+            elif ch in "[{":
+                depth += 1
+            elif ch in "]}":
+                depth -= 1
+            elif ch == "," and depth == 0:
+                values.append(parse_value(text[start:i].strip()))
+                start = i + 1
+    if not values or any(v == "" for v in values):
+        raise CaseError(key, None, f"{text!r} is not a list of values V1,V2,... "
+                                   "(e.g. --vary particles.dx_m=0.02,0.01)")
+    return values
+
+
+def _leaf(key: str) -> str:
+    return re.sub(r"\[\d+\]", "", key.split(".")[-1]) + "".join(re.findall(r"\[\d+\]", key))
+
+
+def _text(value) -> str:
+    try:
+        return _toml_value(value)
+    except TypeError:
+        return repr(value)
+
+
+@dataclass(frozen=True)
+class Member:
+    """One run of a sweep: its ``index`` along the sweep's dimensions, the ``values`` of the
+    varied keys (dotted key -> value) and its ``folder`` name under ``OUT/members``."""
+
+    index: tuple
+    values: dict
+    folder: str
+
+
+@dataclass
+class Plan:
+    """The members of a sweep. ``dims`` are the dataset's dimensions (one per varied key; a
+    zipped sweep has one, named by its first key, the others its coordinates), ``coords``
+    each varied key's values."""
+
+    keys: list
+    coords: dict
+    zipped: bool
+    dims: list = field(init=False)
+    members: list = field(init=False)
+
+    def __post_init__(self):
+        if not self.keys:
+            raise CaseError("--vary", None, "a sweep needs at least one --vary KEY=V1,V2,...")
+        if len(set(self.keys)) != len(self.keys):
+            raise CaseError("--vary", None, f"a key is varied twice: {', '.join(self.keys)}")
+        lengths = [len(self.coords[k]) for k in self.keys]
+        if self.zipped and len(set(lengths)) != 1:
+            raise CaseError("--zip", None, "zipped keys need as many values each; got "
+                            + ", ".join(f"{k}: {n}" for k, n in zip(self.keys, lengths)))
+        for k in self.keys:
+            texts = [_text(v) for v in self.coords[k]]
+            if len(set(texts)) != len(texts):
+                raise CaseError("--vary", k, f"a value is given twice: {', '.join(texts)}")
+        if self.zipped:
+            self.dims = [self.keys[0]]
+            combos = [((i,), {k: self.coords[k][i] for k in self.keys})
+                      for i in range(lengths[0])]
+        else:
+            self.dims = list(self.keys)
+            combos = [(idx, {k: self.coords[k][i] for k, i in zip(self.keys, idx)})
+                      for idx in itertools.product(*(range(n) for n in lengths))]
+        self.members = []
+        for n, (idx, values) in enumerate(combos):
+            name = "_".join(f"{_leaf(k)}={_text(v)}" for k, v in values.items())
+            name = re.sub(r"[^A-Za-z0-9._=+\-\[\]]+", "-", name)[:80]
+            self.members.append(Member(idx, values, f"{n:03d}_{name}"))
+
+    def as_dict(self) -> dict:
+        return {"keys": self.keys, "zipped": self.zipped,
+                "values": {k: list(self.coords[k]) for k in self.keys}}
+
+
+def plan(vary: Mapping[str, Sequence], zipped: bool = False) -> Plan:
+    """The :class:`Plan` of ``vary`` (dotted key -> values), a Cartesian product unless
+    ``zipped``. Raises :class:`CaseError` for an empty or inconsistent ``vary``."""
+    if not isinstance(vary, Mapping):
+        raise CaseError("vary", None, "a mapping of dotted case keys to lists of values, "
+                                      "e.g. {'particles.dx_m': [0.02, 0.01]}")
+    coords = {}
+    for k, v in vary.items():
+        if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or not len(v):
+            raise CaseError("vary", k, f"value {v!r}: give a non-empty list of values")
+        coords[str(k)] = list(v)
+    return Plan(list(coords), coords, bool(zipped))
+
+
+# ------------------------------------------------------------------ one member (on a worker)
+def _read_summary(folder: Path) -> dict | None:
+    try:
+        return json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _worker_threads() -> int:
+    """Numba threads for a member on this worker: its cores shared by the worker's task
+    threads, so that members x threads = cores."""
+    cores = len(os.sched_getaffinity(0))
+    try:
+        from distributed import get_worker
+        slots = get_worker().state.nthreads
+    except (ImportError, ValueError, AttributeError):
+        slots = 1
+    return max(1, cores // max(1, slots))
+
+
+def run_member(case: str, overrides: dict, folder: str, threads: int | None = None) -> dict:
+    """Run one member (the Dask task; it never raises): ``case`` (a path) with ``overrides``
+    (dotted keys) in ``folder`` on ``threads`` numba threads (None: this worker's share of
+    its cores). A completed member is reused; a member with a checkpoint and no final status
+    (its worker was lost, or it was interrupted) is resumed. Returns ``{"status", "error",
+    "how", "wall_s"}``, ``how`` one of ``"ran"``, ``"resumed"``, ``"reused"``."""
+    from . import checkpoint, rundir
+    from .api import resume, run
+    from .errors import PluginError, PluginFailed, RunAborted, RunInterrupted
+
+    t0 = time.perf_counter()
+    out = Path(folder)
+    done = _read_summary(out)
+    if done is not None and done.get("status") == "completed":
+        return {"status": "completed", "error": "", "how": "reused", "wall_s": 0.0}
+    n = threads or _worker_threads()
+    unfinished = done is None or done.get("status") == "interrupted"
+    how = "resumed" if unfinished and rundir.is_run(out) and checkpoint.listing(out) else "ran"
+    try:
+        if how == "resumed":
+            res = resume(out, threads=n)
+        else:
+            res = run(case, overwrite=True, **{k.replace(".", "__"): v for k, v in {
+                **overrides, "output.dir": str(out), "run.threads": n,
+                "output.progress": False}.items()})
+        status, error = res.summary["status"], res.summary.get("cause") or ""
+    except (CaseError, PluginError) as e:
+        status, error = INVALID, str(e)
+    except RunAborted as e:
+        status, error = "aborted", str(e)
+    except RunInterrupted as e:
+        status, error = "interrupted", str(e)
+    except PluginFailed as e:
+        status, error = "failed", str(e)
+    except Exception as e:  # noqa: BLE001 - a member's failure must not stop the sweep
+        status, error = "failed", f"{type(e).__name__}: {e}"
+    return {"status": status, "error": error, "how": how, "wall_s": time.perf_counter() - t0}
+
+
+# ------------------------------------------------------------------ gathering
+def _units(name: str) -> str | None:
+    for suffix, unit in (("_m_s", "m/s"), ("_s", "s"), ("_m", "m"), ("_J", "J"),
+                         ("_bytes", "bytes"), ("_kg", "kg")):
+        if name.endswith(suffix):
+            return unit
+    return None
+
+
+def _numbers(summary: dict, prefix: str = "") -> dict:
+    """The numeric scalars of a summary, nested keys dotted (``energy.max_E_over_E0``)."""
+    out = {}
+    for k, v in summary.items():
+        if isinstance(v, dict):
+            out.update(_numbers(v, f"{prefix}{k}."))
+        elif isinstance(v, bool):
+            out[prefix + k] = int(v)
+        elif isinstance(v, (int, float)):
+            out[prefix + k] = float(v)
+    return out
+
+
+def _coord_value(v):
+    """A value as a netCDF coordinate can hold it: numbers and strings as they are, anything
+    else (true, lists, tables) as its TOML text."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        return _text(v)
+    return v
+
+
+def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
+    import numpy as np
+    import xarray as xr
+
+    folder = root / MEMBERS / m.folder
+    ds = xr.Dataset()
+    gauges = folder / "gauges.nc"
+    if record["status"] != INVALID and gauges.is_file():
+        try:
+            ds = xr.load_dataset(gauges)
+            ds.attrs = {}
+        except (OSError, ValueError):
+            pass
+    summary = _read_summary(folder) if record["status"] != INVALID else None
+    for name, value in _numbers(summary or {}).items():
+        if name not in ds:
+            attrs = {"long_name": f"summary.json: {name}"}
+            unit = _units(name)
+            if unit:
+                attrs["units"] = unit
+            ds[name] = ((), value, attrs)
+    ds["status"] = ((), record["status"], {"long_name": "the member's end: completed, "
+                                           "aborted, failed, interrupted, invalid or lost"})
+    ds["error"] = ((), record["error"] or "", {"long_name": "why the member did not "
+                                               "complete (empty if it did)"})
+    ds["folder"] = ((), str(Path(MEMBERS) / m.folder),
+                    {"long_name": "the member's run folder, relative to the sweep's"})
+    ds["member_wall_s"] = ((), float(record.get("wall_s", np.nan)),
+                           {"units": "s", "long_name": "wall time of the member's task in "
+                                                       "this sweep (0 if reused)"})
+    first = pl.dims[0]
+    ds = ds.expand_dims({d: [_coord_value(m.values[d])] for d in pl.dims})
+    if pl.zipped:
+        ds = ds.assign_coords({k: (first, [_coord_value(m.values[k])]) for k in pl.keys[1:]})
+    return ds
+
+
+def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
+    import xarray as xr
+
+    parts = [_member_dataset(root, pl, m, records[m.folder]) for m in pl.members]
+    ds = xr.merge(parts, join="outer", compat="no_conflicts",
+                  combine_attrs="drop_conflicts")
+    for d in pl.dims:   # the values in the order given, not sorted
+        ds = ds.reindex({d: [_coord_value(v) for v in pl.coords[d]]})
+    for k in pl.keys:
+        ds[k].attrs["long_name"] = f"case key {k}"
+    ds.attrs.update(attrs)
+    return ds
+
+
+def gather(out):
+    """The records of the sweep in ``out`` as one Dataset (what ``sweep.nc`` holds), from its
+    plan and every member's folder. Members that never ran are ``lost``."""
+    root = Path(out)
+    try:
+        meta = json.loads((root / PLAN).read_text())
+    except (OSError, ValueError):
+        raise CaseError(str(root), None, f"is not a sweep folder (no readable {PLAN})") from None
+    pl = plan(meta["plan"]["values"], meta["plan"]["zipped"])
+    records = {}
+    for m in pl.members:
+        rec = meta.get("records", {}).get(m.folder)
+        if rec is None:
+            s = _read_summary(root / MEMBERS / m.folder)
+            rec = ({"status": s.get("status", LOST), "error": s.get("cause") or ""} if s
+                   else {"status": LOST, "error": "the member never reported"})
+        records[m.folder] = rec
+    return _assemble(root, pl, records, _attrs(meta))
+
+
+def _attrs(meta: dict) -> dict:
+    from . import __version__
+    return {"title": "sphframe sweep", "sphframe_version": __version__,
+            "case": meta["case"], "varied_keys": json.dumps(meta["plan"]["keys"]),
+            "zipped": int(meta["plan"]["zipped"]), "overrides": json.dumps(meta["overrides"]),
+            "plan": json.dumps(meta["plan"])}
+
+
+def _write(ds, path: Path) -> None:
+    from .fileio import atomic_path
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp)
+
+
+# ------------------------------------------------------------------ the sweep
+def _check_members(case_path: str, overrides: dict, pl: Plan, root: Path) -> dict:
+    """Validate every member's case here, before anything runs: {folder: error} of the
+    invalid ones. Every member invalid is the sweep's error (a misspelt key, a bad base
+    override): raised as the first member's :class:`CaseError`."""
+    from .api import load_case
+    from .errors import PluginError
+
+    bad, first = {}, None
+    for m in pl.members:
+        try:
+            load_case(case_path, {**overrides, **m.values,
+                                  "output.dir": str(root / MEMBERS / m.folder)})
+        except (CaseError, PluginError) as e:
+            bad[m.folder] = str(e)
+            first = first or e
+    if len(bad) == len(pl.members):
+        raise first
+    return bad
+
+
+def _claim(root: Path, meta: dict, overwrite: bool) -> None:
+    """Make ``root`` the sweep's folder: new, the same sweep again (its completed members
+    are reused, the unfinished ones resumed) or, with ``overwrite``, cleared first."""
+    from .fileio import write_json
+
+    if root.exists() and not root.is_dir():
+        raise CaseError(str(root), None, "is a file, not a folder: choose another --out")
+    if root.is_dir() and any(root.iterdir()):
+        try:
+            old = json.loads((root / PLAN).read_text())
+        except (OSError, ValueError):
+            raise CaseError(str(root), None, "the folder is not empty and holds no sweep "
+                                             f"(no {PLAN}): choose another --out; sphframe "
+                                             "will not clear it") from None
+        same = all(old.get(k) == meta[k] for k in ("case", "plan", "overrides"))
+        if not same and not overwrite:
+            raise CaseError(str(root), None, "holds another sweep (another case, other varied "
+                                             "values or other --set): use --overwrite to "
+                                             "replace it, or another --out")
+        if overwrite:
+            for entry in root.iterdir():
+                shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    try:
+        write_json(root / PLAN, meta)
+    except OSError as e:
+        raise CaseError(str(root), None, f"cannot write there: {e.strerror or e}") from None
+
+
+class _Progress:
+    """One line on stderr each time a member ends: done, running, waiting and failed."""
+
+    def __init__(self, total: int, show: bool):
+        self.total, self.show = total, show
+        self.done = self.failed = 0
+
+    def report(self, name: str, rec: dict, running: int) -> None:
+        self.done += 1
+        self.failed += rec["status"] != "completed"
+        if not self.show:
+            return
+        waiting = self.total - self.done - running
+        if rec["how"] == "reused":
+            end = "completed earlier, reused"
+        else:
+            end = (("resumed, " if rec["how"] == "resumed" else "") + rec["status"]
+                   + (f": {rec['error']}" if rec["error"] else "")
+                   + (f" in {rec['wall_s']:.1f} s" if rec["status"] != INVALID else ""))
+        print(f"sweep: {self.done}/{self.total} done ({self.failed} failed), {running} "
+              f"running, {waiting} waiting | {name}: {end}", file=sys.stderr, flush=True)
+
+
+def _dotted(overrides: Mapping[str, Any] | None, what: str) -> dict:
+    """Dotted keys, the shortcuts of :func:`sphframe.run` expanded; the sweep owns the
+    members' folders and thread counts."""
+    from .api import SHORTCUTS
+
+    out = {}
+    for k, v in (overrides or {}).items():
+        key = SHORTCUTS.get(k, k)
+        if key in ("output.dir", "run.threads"):
+            raise CaseError(what, key, "is set by the sweep for each member (use --out for "
+                                       "the sweep's folder and --threads for its threads)")
+        out[key] = v
+        if k == "dt":   # a given step is a fixed step
+            out.setdefault("time.step", "fixed")
+    return out
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def _local_cluster(n_workers: int):
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return cluster, Client(cluster)
+
+
+def _connect(scheduler):
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler
+    try:
+        return Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as e:
+        raise CaseError("--scheduler", None, f"value {str(scheduler)!r}: cannot reach a Dask "
+                                             f"scheduler there ({e})") from None
+
+
+def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="sweep",
+          scheduler=None, workers: int | None = None, threads: int | None = None,
+          overrides: Mapping[str, Any] | None = None, overwrite: bool = False,
+          progress: bool = True):
+    """Run ``case`` (a TOML path or a bundled case name) once per member of ``vary`` (dotted
+    key -> list of values: their Cartesian product, or their zip with ``zipped``) and return
+    the gathered records, the Dataset written to ``OUT/sweep.nc``.
+
+    ``overrides`` are dotted keys set in every member. ``scheduler`` is the address of a
+    running ``dask.distributed`` scheduler (``"tcp://host:8786"``) or a ``Client``; by
+    default a local cluster of ``workers`` processes (default: one per core, at most one per
+    member) runs the members, each on ``threads`` numba threads (default: the cores shared
+    out, so that workers x threads = cores; on a given scheduler, each worker's cores shared
+    by its task threads). ``overwrite`` replaces another sweep in ``out``; the same sweep
+    again reuses its completed members and resumes the unfinished ones. Raises
+    :class:`CaseError` for bad input (every member invalid, a bad ``vary``, an unusable
+    ``out``); a member's failure is recorded in the Dataset (``status``, ``error``).
+    """
+    from .api import find_case
+    from .plugins import Plugins
+
+    t0 = time.perf_counter()
+    base = _dotted(overrides, "--set")
+    pl = plan({k: v for k, v in _dotted_vary(vary).items()}, zipped)
+    both = sorted(set(base) & set(pl.keys))
+    if both:
+        raise CaseError("--set", both[0], "is varied too: give it with --vary or --set, not "
+                                          "both")
+    if isinstance(case, Mapping):
+        raise CaseError("<dict>", None, "a sweep runs a case file or a bundled case by name: "
+                                        "save the dict as TOML first")
+    case_path = str(Path(find_case(case, Plugins())).resolve())
+    root = Path(out).resolve()
+    bad = _check_members(case_path, base, pl, root)
+    meta = {"written_by": "sphframe sweep", "case": case_path, "plan": pl.as_dict(),
+            "overrides": base}
+    _claim(root, meta, overwrite)
+    records = {f: {"status": INVALID, "error": e, "how": "ran", "wall_s": 0.0}
+               for f, e in bad.items()}
+    todo = [m for m in pl.members if m.folder not in bad]
+    cluster = None
+    if scheduler is None:
+        cores = _cores()
+        n_workers = workers or max(1, min(len(todo), cores // (threads or 1)))
+        per = threads or max(1, cores // n_workers)
+        cluster, client = _local_cluster(n_workers)
+    else:
+        client, per = _connect(scheduler), threads
+    shown = _Progress(len(pl.members), progress)
+    for f in bad:
+        shown.report(f, records[f], 0)
+    from distributed import as_completed
+
+    token = f"{os.getpid()}-{time.time_ns()}"
+    try:
+        futures = {}
+        for m in todo:
+            (root / MEMBERS).mkdir(parents=True, exist_ok=True)
+            fut = client.submit(run_member, case_path, {**base, **m.values},
+                                str(root / MEMBERS / m.folder), per,
+                                key=f"sphframe-{m.folder}-{token}", pure=False)
+            futures[fut] = m
+        mine = {f.key for f in futures}
+        for fut in as_completed(list(futures)):
+            m = futures[fut]
+            try:
+                rec = fut.result()
+            except Exception as e:  # noqa: BLE001 - its worker lost too often, cancelled ...
+                rec = {"status": LOST, "error": f"{type(e).__name__}: {e}", "how": "ran",
+                       "wall_s": math.nan}
+            records[m.folder] = rec
+            meta["records"] = records
+            from .fileio import write_json
+            write_json(root / PLAN, meta)
+            try:
+                # tasks assigned to a worker, at most one running per task thread
+                assigned = sum(k in mine for ks in client.processing().values() for k in ks)
+                running = min(assigned, sum(client.nthreads().values()))
+            except Exception:  # noqa: BLE001 - only for the progress line
+                running = 0
+            shown.report(m.folder, rec, running)
+    finally:
+        if cluster is not None:
+            client.close()
+            cluster.close()
+    wall = time.perf_counter() - t0
+    members_wall = sum(r.get("wall_s", 0.0) for r in records.values()
+                       if math.isfinite(r.get("wall_s", math.nan)))
+    meta["records"] = records
+    meta["wall_s"], meta["members_wall_s"] = wall, members_wall
+    from .fileio import write_json
+    write_json(root / PLAN, meta)
+    ds = _assemble(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
+                                       "members_wall_s": members_wall})
+    _write(ds, root / GATHERED)
+    if progress:
+        print(f"sweep: {len(pl.members)} members, {shown.failed} failed, in {wall:.1f} s "
+              f"(the members' wall times add up to {members_wall:.1f} s) -> "
+              f"{root / GATHERED}", file=sys.stderr)
+    return ds
+
+
+def _dotted_vary(vary) -> dict:
+    from .api import SHORTCUTS
+
+    if not isinstance(vary, Mapping):
+        return vary   # plan() says what is wrong
+    out = {}
+    for k, v in vary.items():
+        key = SHORTCUTS.get(k, k)
+        if key in ("output.dir", "run.threads"):
+            raise CaseError("--vary", key, "is set by the sweep for each member")
+        out[key] = v
+    return out
