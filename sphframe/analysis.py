@@ -144,7 +144,7 @@ def wave_celerity(eta_a, eta_b, distance_m: float, direction: str = "up") -> flo
     return distance_m / float(np.median(delays))
 
 
-def phase_celerity(eta, period_s: float) -> float:
+def phase_celerity(eta, period_s: float, guess_m_s: float | None = None) -> float:
     """Celerity [m/s] of a regular wave from the phase of its frequency along several gauges:
     ``eta`` a DataArray over (``time``, ``gauge``) with the coordinate ``gauge_x`` [m] (as
     ``gauges.nc`` gives it), over a window the caller chooses (whole periods are taken from
@@ -153,7 +153,10 @@ def phase_celerity(eta, period_s: float) -> float:
     zero-crossing delays between neighbouring gauges: it uses every sample of every gauge.
     A reflected wave of relative amplitude R puts a ripple of period L/2 and size about R on
     the phase: gauges spanning a wavelength or more average it out (within 1 % at R = 0.1
-    over 1.6 wavelengths)."""
+    over 1.6 wavelengths). Unwrapping needs neighbouring gauges less than half a wavelength
+    apart; with a ``guess_m_s`` [m/s] (linear theory's celerity, say) the phase is unwrapped
+    relative to the guess's, so gauges may be further apart as long as the guess's phase is
+    within half a period of the wave's at every gauge."""
     omega = 2.0 * np.pi / period_s
     t = np.asarray(eta["time"], dtype=float)
     # N samples dt apart stand for N dt of record: n whole periods are the first n T / dt
@@ -166,8 +169,9 @@ def phase_celerity(eta, period_s: float) -> float:
     order = np.argsort(x)
     y = np.asarray(eta.transpose("time", "gauge"), dtype=float)[keep][:, order]
     y = y - y.mean(axis=0)
-    phase = np.unwrap(np.angle(np.exp(-1j * omega * t[keep]) @ y))
-    k = -np.polyfit(x[order], phase, 1)[0]
+    k0 = omega / guess_m_s if guess_m_s else 0.0
+    spectrum = (np.exp(-1j * omega * t[keep]) @ y) * np.exp(1j * k0 * x[order])
+    k = k0 - np.polyfit(x[order], np.unwrap(np.angle(spectrum)), 1)[0]
     if not k > 0.0:
         raise ValueError("the phase does not advance along the gauges: no wave travels "
                          "towards larger x")

@@ -425,8 +425,9 @@ def _local_cluster(n_workers: int):
 
     from distributed import Client, LocalCluster
 
+    # ":0": the scheduler's HTTP port wherever one is free (two sweeps at once)
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return cluster, Client(cluster)
 
 
@@ -465,6 +466,8 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
 
     t0 = time.perf_counter()
     base = _dotted(overrides, "--set")
+    if isinstance(vary, Mapping) and "dt" in vary:   # a given step is a fixed step
+        base.setdefault("time.step", "fixed")
     pl = plan({k: v for k, v in _dotted_vary(vary).items()}, zipped)
     both = sorted(set(base) & set(pl.keys))
     if both:

@@ -8,6 +8,7 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,7 +171,7 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
     over = {"particles.dx_m": 0.04, "output.writers": [], "output.interval_s": 0.1,
             "checkpoint.interval_s": 0.05}
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     client = Client(cluster)
     target = out / "members" / "000_end_s=1.0"
     killed = {}
@@ -209,3 +210,25 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
         gt = g.time.values
     np.testing.assert_allclose(np.diff(gt), 0.01, atol=1e-9)
     assert gt[-1] == pytest.approx(1.0) and len(gt) == 101
+
+
+def test_the_resolution_study_example_reads_sweep_nc(tmp_path, capsys):
+    """docs/examples/sweep_martin_moyce.py on a two-member sweep of martin_moyce: a table
+    row and a curve per spacing, from sweep.nc alone."""
+    import importlib.util
+
+    out = tmp_path / "mm"
+    sphframe.sweep("martin_moyce", {"particles.dx_m": [0.05, 0.03]}, out=out, workers=2,
+                   overrides={"time.end_s": 0.34, "output.writers": []}, progress=False)
+    path = Path(__file__).resolve().parents[1] / "docs" / "examples" / "sweep_martin_moyce.py"
+    spec = importlib.util.spec_from_file_location("sweep_martin_moyce", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    example.main([str(out), "-o", str(tmp_path / "mm.png")])
+    table = capsys.readouterr().out.splitlines()
+    rows = [r for r in table if r.startswith("| 0.0")]
+    assert [r.split("|")[1].strip() for r in rows] == ["0.05", "0.03"]
+    # Martin & Moyce within 20 % at these coarse spacings, no member missing
+    errors = [float(r.split("|")[4].strip().rstrip(" %")) for r in rows]
+    assert all(0.0 < e < 20.0 for e in errors), errors
+    assert (tmp_path / "mm.png").stat().st_size > 10_000

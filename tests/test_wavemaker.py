@@ -82,6 +82,27 @@ def test_phase_celerity_recovers_a_wave_train_over_gauges_spanning_wavelengths()
         wa.phase_celerity(da.sel(time=slice(20.0, None)), period)
 
 
+def test_phase_celerity_with_a_guess_unwraps_gauges_over_half_a_wavelength_apart():
+    # T = 1.0 s (L = 1.52 m) over gauges 1 m apart: the plain unwrap aliases the phase (0.66
+    # of a wavelength between gauges), unwrapped about linear theory's it is exact
+    period, w = 1.0, 2 * math.pi
+    c_lin = wa.celerity(period, H0)
+    c_true = 0.95 * c_lin
+    t = np.arange(6.0, 9.0, 0.01)
+    x = np.arange(2.0, 6.5, 1.0)
+    eta = xr.DataArray(0.025 * np.cos(w / c_true * x[None, :] - w * t[:, None]),
+                       dims=("time", "gauge"),
+                       coords={"time": t, "gauge": [f"x{v:g}" for v in x],
+                               "gauge_x": ("gauge", x)})
+    plain = None
+    try:
+        plain = wa.phase_celerity(eta, period)
+    except ValueError:
+        pass
+    assert plain is None or abs(plain / c_true - 1) > 0.2, plain
+    assert wa.phase_celerity(eta, period, guess_m_s=c_lin) == pytest.approx(c_true, rel=1e-3)
+
+
 def test_goda_suzuki_recovers_a_known_reflection():
     t = np.arange(0.0, 60.0, 0.02)
     period, kr, spacing = 1.5, 0.25, 0.6
