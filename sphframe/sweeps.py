@@ -130,7 +130,8 @@ class Plan:
                       for idx in itertools.product(*(range(n) for n in lengths))]
         self.members = []
         for n, (idx, values) in enumerate(combos):
-            name = "_".join(f"{_leaf(k)}={_text(v)}" for k, v in values.items())
+            name = "_".join(f"{_leaf(k)}={v if isinstance(v, str) else _text(v)}"
+                            for k, v in values.items())
             name = re.sub(r"[^A-Za-z0-9._=+\-\[\]]+", "-", name)[:80]
             self.members.append(Member(idx, values, f"{n:03d}_{name}"))
 
@@ -476,6 +477,9 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
     if isinstance(case, Mapping):
         raise CaseError("<dict>", None, "a sweep runs a case file or a bundled case by name: "
                                         "save the dict as TOML first")
+    for flag, n in (("--workers", workers), ("--threads", threads)):
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise CaseError(flag, None, f"value {n!r}: give a whole number >= 1")
     case_path = str(Path(find_case(case, Plugins())).resolve())
     root = Path(out).resolve()
     bad = _check_members(case_path, base, pl, root)
@@ -485,7 +489,7 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
     records = {f: {"status": INVALID, "error": e, "how": "ran", "wall_s": 0.0}
                for f, e in bad.items()}
     todo = [m for m in pl.members if m.folder not in bad]
-    cluster = None
+    cluster = own = None
     if scheduler is None:
         cores = _cores()
         n_workers = workers or max(1, min(len(todo), cores // (threads or 1)))
@@ -493,6 +497,7 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
         cluster, client = _local_cluster(n_workers)
     else:
         client, per = _connect(scheduler), threads
+        own = client if client is not scheduler else None   # an address: our client
     shown = _Progress(len(pl.members), progress)
     for f in bad:
         shown.report(f, records[f], 0)
@@ -530,6 +535,8 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
         if cluster is not None:
             client.close()
             cluster.close()
+        elif own is not None:
+            own.close()
     wall = time.perf_counter() - t0
     members_wall = sum(r.get("wall_s", 0.0) for r in records.values()
                        if math.isfinite(r.get("wall_s", math.nan)))

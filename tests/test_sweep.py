@@ -34,6 +34,8 @@ def test_plan_is_the_product_or_the_zip_in_the_order_given():
     z = sweeps.plan({"steps.x.period_s": [1.0, 1.5], "steps.x.wave_height_m": [0.05, 0.1]},
                     zipped=True)
     assert z.dims == ["steps.x.period_s"]
+    words = sweeps.plan({"rheology.law": ["newtonian", "bingham"]})
+    assert [m.folder for m in words.members] == ["000_law=newtonian", "001_law=bingham"]
     assert [m.values for m in z.members] == [
         {"steps.x.period_s": 1.0, "steps.x.wave_height_m": 0.05},
         {"steps.x.period_s": 1.5, "steps.x.wave_height_m": 0.1}]
@@ -71,6 +73,9 @@ def test_a_misspelt_key_stops_the_sweep_before_anything_runs(tmp_path, capsys):
     # the sweep sets the members' folders and threads itself
     rc = main(["sweep", "dam_break", "--vary", "output.dir=a,b", "--out", str(tmp_path / "s")])
     assert rc == 2 and "set by the sweep" in capsys.readouterr().err
+    rc = main(["sweep", "dam_break", "--vary", "time.end_s=0.1", "--workers", "0",
+               "--out", str(tmp_path / "s")])
+    assert rc == 2 and "--workers: value 0" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +142,10 @@ def test_the_same_sweep_again_reuses_its_completed_members(four, tmp_path):
                                          "time.dt_min_s": [1e-7, 1e-3]},
                            out=out, workers=1, overrides=SMALL, progress=False)
     assert again.status.values.tolist() == ds.status.values.tolist()
+    # the folder alone gives the same records back
+    regathered = sweeps.gather(out)
+    assert regathered.status.values.tolist() == ds.status.values.tolist()
+    np.testing.assert_array_equal(regathered.pressure.values, ds.pressure.values)
     assert (out / "members" / "002_dt_s=0.002_dt_min_s=1e-07" / "summary.json"
             ).stat().st_mtime_ns == stamp
     # another sweep in that folder is refused
@@ -194,7 +203,8 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
     killer.start()
     try:
         ds = sphframe.sweep("dam_break", {"time.end_s": [1.0, 0.4]}, out=out, threads=1,
-                            scheduler=client, overrides=over, progress=False)
+                            scheduler=cluster.scheduler_address, overrides=over,
+                            progress=False)
     finally:
         killer.join(timeout=5)
         client.close()
