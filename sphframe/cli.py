@@ -114,8 +114,6 @@ def cmd_run(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from pathlib import Path
-
     from .sweeps import parse_values, sweep
     vary = {}
     for item in args.vary:
@@ -126,8 +124,7 @@ def cmd_sweep(args) -> int:
         if k.strip() in vary:
             raise CaseError("--vary", k.strip(), "is varied twice")
         vary[k.strip()] = parse_values(v.strip(), f"--vary {k.strip()}")
-    out = args.out or str(Path("results") / f"sweep_{Path(str(args.case)).stem}")
-    ds = sweep(args.case, vary, zipped=args.zip, out=out, scheduler=args.scheduler,
+    ds = sweep(args.case, vary, zipped=args.zip, out=args.out, scheduler=args.scheduler,
                workers=args.workers, threads=args.threads, overrides=_set_overrides(args),
                overwrite=args.overwrite)
     return 0 if all(s == "completed" for s in ds.status.values.ravel()) else 1

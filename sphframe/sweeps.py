@@ -35,6 +35,7 @@ from typing import Any, Mapping, Sequence
 
 from .case import _toml_value, parse_value
 from .errors import CaseError
+from .fileio import atomic_path, write_json
 
 #: the folder of the members, under the sweep's folder
 MEMBERS = "members"
@@ -148,9 +149,14 @@ def plan(vary: Mapping[str, Sequence], zipped: bool = False) -> Plan:
                                       "e.g. {'particles.dx_m': [0.02, 0.01]}")
     coords = {}
     for k, v in vary.items():
-        if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or not len(v):
+        if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__iter__"):
             raise CaseError("vary", k, f"value {v!r}: give a non-empty list of values")
-        coords[str(k)] = list(v)
+        # numpy arrays and scalars (np.linspace ...) as plain Python values
+        values = [x.item() if hasattr(x, "item") and not isinstance(x, (list, dict)) else x
+                  for x in v]
+        if not values:
+            raise CaseError("vary", k, f"value {v!r}: give a non-empty list of values")
+        coords[str(k)] = values
     return Plan(list(coords), coords, bool(zipped))
 
 
@@ -165,7 +171,7 @@ def _read_summary(folder: Path) -> dict | None:
 def _worker_threads() -> int:
     """Numba threads for a member on this worker: its cores shared by the worker's task
     threads, so that members x threads = cores."""
-    cores = len(os.sched_getaffinity(0))
+    cores = _cores()
     try:
         from distributed import get_worker
         slots = get_worker().state.nthreads
@@ -323,7 +329,6 @@ def _attrs(meta: dict) -> dict:
 
 
 def _write(ds, path: Path) -> None:
-    from .fileio import atomic_path
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp)
 
@@ -352,7 +357,6 @@ def _check_members(case_path: str, overrides: dict, pl: Plan, root: Path) -> dic
 def _claim(root: Path, meta: dict, overwrite: bool) -> None:
     """Make ``root`` the sweep's folder: new, the same sweep again (its completed members
     are reused, the unfinished ones resumed) or, with ``overwrite``, cleared first."""
-    from .fileio import write_json
 
     if root.exists() and not root.is_dir():
         raise CaseError(str(root), None, "is a file, not a folder: choose another --out")
@@ -400,20 +404,18 @@ class _Progress:
               f"running, {waiting} waiting | {name}: {end}", file=sys.stderr, flush=True)
 
 
-def _dotted(overrides: Mapping[str, Any] | None, what: str) -> dict:
+def _dotted(keys: Mapping[str, Any] | None, what: str) -> dict:
     """Dotted keys, the shortcuts of :func:`sphframe.run` expanded; the sweep owns the
     members' folders and thread counts."""
     from .api import SHORTCUTS
 
     out = {}
-    for k, v in (overrides or {}).items():
+    for k, v in (keys or {}).items():
         key = SHORTCUTS.get(k, k)
         if key in ("output.dir", "run.threads"):
             raise CaseError(what, key, "is set by the sweep for each member (use --out for "
                                        "the sweep's folder and --threads for its threads)")
         out[key] = v
-        if k == "dt":   # a given step is a fixed step
-            out.setdefault("time.step", "fixed")
     return out
 
 
@@ -444,13 +446,14 @@ def _connect(scheduler):
                                              f"scheduler there ({e})") from None
 
 
-def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="sweep",
+def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
           scheduler=None, workers: int | None = None, threads: int | None = None,
           overrides: Mapping[str, Any] | None = None, overwrite: bool = False,
           progress: bool = True):
     """Run ``case`` (a TOML path or a bundled case name) once per member of ``vary`` (dotted
     key -> list of values: their Cartesian product, or their zip with ``zipped``) and return
-    the gathered records, the Dataset written to ``OUT/sweep.nc``.
+    the gathered records, the Dataset written to ``OUT/sweep.nc`` (``out``; default
+    ``results/sweep_<case>``).
 
     ``overrides`` are dotted keys set in every member. ``scheduler`` is the address of a
     running ``dask.distributed`` scheduler (``"tcp://host:8786"``) or a ``Client``; by
@@ -467,9 +470,11 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
 
     t0 = time.perf_counter()
     base = _dotted(overrides, "--set")
-    if isinstance(vary, Mapping) and "dt" in vary:   # a given step is a fixed step
-        base.setdefault("time.step", "fixed")
-    pl = plan({k: v for k, v in _dotted_vary(vary).items()}, zipped)
+    if isinstance(vary, Mapping):
+        if "dt" in vary or "dt" in (overrides or {}):   # a given step is a fixed step
+            base.setdefault("time.step", "fixed")
+        vary = _dotted(vary, "--vary")
+    pl = plan(vary, zipped)
     both = sorted(set(base) & set(pl.keys))
     if both:
         raise CaseError("--set", both[0], "is varied too: give it with --vary or --set, not "
@@ -481,7 +486,8 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise CaseError(flag, None, f"value {n!r}: give a whole number >= 1")
     case_path = str(Path(find_case(case, Plugins())).resolve())
-    root = Path(out).resolve()
+    root = Path(out if out is not None else Path("results") / f"sweep_{Path(case_path).stem}")
+    root = root.resolve()
     bad = _check_members(case_path, base, pl, root)
     meta = {"written_by": "sphframe sweep", "case": case_path, "plan": pl.as_dict(),
             "overrides": base}
@@ -522,7 +528,6 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
                        "wall_s": math.nan}
             records[m.folder] = rec
             meta["records"] = records
-            from .fileio import write_json
             write_json(root / PLAN, meta)
             try:
                 # tasks assigned to a worker, at most one running per task thread
@@ -542,7 +547,6 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
                        if math.isfinite(r.get("wall_s", math.nan)))
     meta["records"] = records
     meta["wall_s"], meta["members_wall_s"] = wall, members_wall
-    from .fileio import write_json
     write_json(root / PLAN, meta)
     ds = _assemble(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
                                        "members_wall_s": members_wall})
@@ -552,17 +556,3 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out="swee
               f"(the members' wall times add up to {members_wall:.1f} s) -> "
               f"{root / GATHERED}", file=sys.stderr)
     return ds
-
-
-def _dotted_vary(vary) -> dict:
-    from .api import SHORTCUTS
-
-    if not isinstance(vary, Mapping):
-        return vary   # plan() says what is wrong
-    out = {}
-    for k, v in vary.items():
-        key = SHORTCUTS.get(k, k)
-        if key in ("output.dir", "run.threads"):
-            raise CaseError("--vary", key, "is set by the sweep for each member")
-        out[key] = v
-    return out

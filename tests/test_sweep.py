@@ -34,6 +34,8 @@ def test_plan_is_the_product_or_the_zip_in_the_order_given():
     z = sweeps.plan({"steps.x.period_s": [1.0, 1.5], "steps.x.wave_height_m": [0.05, 0.1]},
                     zipped=True)
     assert z.dims == ["steps.x.period_s"]
+    assert sweeps.plan({"particles.dx_m": np.array([0.02, 0.01])}).coords == {
+        "particles.dx_m": [0.02, 0.01]}
     words = sweeps.plan({"rheology.law": ["newtonian", "bingham"]})
     assert [m.folder for m in words.members] == ["000_law=newtonian", "001_law=bingham"]
     assert [m.values for m in z.members] == [
