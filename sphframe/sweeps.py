@@ -169,13 +169,22 @@ def _read_summary(folder: Path) -> dict | None:
 
 
 def _worker_threads() -> int:
-    """Numba threads for a member on this worker: its cores shared by the worker's task
-    threads, so that members x threads = cores."""
+    """Numba threads for a member on this worker: the cores this process may use shared by
+    the task threads of every worker on its host, so that members x threads = cores there
+    (``dask worker --nworkers 2 --nthreads 1`` on a 16-core node: 8 each)."""
     cores = _cores()
     try:
-        from distributed import get_worker
-        slots = get_worker().state.nthreads
-    except (ImportError, ValueError, AttributeError):
+        from distributed import get_client, get_worker
+        me = get_worker()
+        host = me.address.rsplit(":", 1)[0]
+        client = get_client()
+        try:
+            workers = client.scheduler_info(n_workers=-1)["workers"]
+        except TypeError:   # distributed before 2025: every worker by default
+            workers = client.scheduler_info()["workers"]
+        slots = sum(w["nthreads"] for a, w in workers.items()
+                    if a.rsplit(":", 1)[0] == host) or me.state.nthreads
+    except Exception:  # noqa: BLE001 - not on a worker, or no scheduler to ask: one slot
         slots = 1
     return max(1, cores // max(1, slots))
 

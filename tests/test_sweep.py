@@ -204,7 +204,7 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
     killer = threading.Thread(target=kill_when_checkpointed, daemon=True)
     killer.start()
     try:
-        ds = sphframe.sweep("dam_break", {"time.end_s": [1.0, 0.4]}, out=out, threads=1,
+        ds = sphframe.sweep("dam_break", {"time.end_s": [1.0, 0.4]}, out=out,
                             scheduler=cluster.scheduler_address, overrides=over,
                             progress=False)
     finally:
@@ -215,6 +215,8 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
     assert ds.status.values.tolist() == ["completed", "completed"]
     summary = json.loads((target / "summary.json").read_text())
     assert summary["sessions"] == 2 and summary["t_end_s"] == pytest.approx(1.0)
+    # the host's cores shared by its two workers' task threads
+    assert summary["threads"] == max(1, len(os.sched_getaffinity(0)) // 2)
     records = json.loads((out / "sweep.json").read_text())["records"]
     assert records["000_end_s=1.0"]["how"] == "resumed"
     # its gauges run on from the checkpoint: every sample once, none lost
