@@ -124,6 +124,16 @@ def cmd_sweep(args) -> int:
         if k.strip() in vary:
             raise CaseError("--vary", k.strip(), "is varied twice")
         vary[k.strip()] = parse_values(v.strip(), f"--vary {k.strip()}")
+    if args.dry_run:
+        from .sweeps import check
+        pl, bad, root = check(args.case, vary, zipped=args.zip, out=args.out,
+                              overrides=_set_overrides(args))
+        print(f"sweep: {len(pl.members)} members ({', '.join(pl.dims)}) -> {root}")
+        for m in pl.members:
+            what = ", ".join(f"{k} = {v!r}" for k, v in m.values.items())
+            print(f"  {m.folder}: {what}" + (f"\n    invalid: {bad[m.folder]}"
+                                             if m.folder in bad else ""))
+        return 2 if bad else 0
     ds = sweep(args.case, vary, zipped=args.zip, out=args.out, scheduler=args.scheduler,
                workers=args.workers, threads=args.threads, overrides=_set_overrides(args),
                overwrite=args.overwrite)
@@ -282,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--overwrite", action="store_true",
                    help="clear the folder first (without it, the same sweep again reuses its "
                         "completed members and resumes the others)")
+    w.add_argument("--dry-run", action="store_true",
+                   help="list the members and check every one's case; run and write nothing "
+                        "(exit 0 all valid, 2 not)")
     w.set_defaults(func=cmd_sweep)
     c = sub.add_parser("check", help="validate a case and build its particles without "
                        "running it or writing anything (exit 0 valid, 2 not)")

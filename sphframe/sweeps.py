@@ -455,29 +455,11 @@ def _connect(scheduler):
                                              f"scheduler there ({e})") from None
 
 
-def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
-          scheduler=None, workers: int | None = None, threads: int | None = None,
-          overrides: Mapping[str, Any] | None = None, overwrite: bool = False,
-          progress: bool = True):
-    """Run ``case`` (a TOML path or a bundled case name) once per member of ``vary`` (dotted
-    key -> list of values: their Cartesian product, or their zip with ``zipped``) and return
-    the gathered records, the Dataset written to ``OUT/sweep.nc`` (``out``; default
-    ``results/sweep_<case>``).
-
-    ``overrides`` are dotted keys set in every member. ``scheduler`` is the address of a
-    running ``dask.distributed`` scheduler (``"tcp://host:8786"``) or a ``Client``; by
-    default a local cluster of ``workers`` processes (default: one per core, at most one per
-    member) runs the members, each on ``threads`` numba threads (default: the cores shared
-    out, so that workers x threads = cores; on a given scheduler, each worker's cores shared
-    by its task threads). ``overwrite`` replaces another sweep in ``out``; the same sweep
-    again reuses its completed members and resumes the unfinished ones. Raises
-    :class:`CaseError` for bad input (every member invalid, a bad ``vary``, an unusable
-    ``out``); a member's failure is recorded in the Dataset (``status``, ``error``).
-    """
+def _inputs(case, vary, zipped, overrides, out):
+    """The sweep's case file, its --set keys (dotted), its plan and its folder, checked."""
     from .api import find_case
     from .plugins import Plugins
 
-    t0 = time.perf_counter()
     base = _dotted(overrides, "--set")
     if isinstance(vary, Mapping):
         if "dt" in vary or "dt" in (overrides or {}):   # a given step is a fixed step
@@ -491,12 +473,44 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
     if isinstance(case, Mapping):
         raise CaseError("<dict>", None, "a sweep runs a case file or a bundled case by name: "
                                         "save the dict as TOML first")
+    case_path = str(Path(find_case(case, Plugins())).resolve())
+    root = Path(out if out is not None else Path("results") / f"sweep_{Path(case_path).stem}")
+    return case_path, base, pl, root.resolve()
+
+
+def check(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
+          overrides: Mapping[str, Any] | None = None) -> tuple[Plan, dict, Path]:
+    """Validate a sweep without running or writing anything: ``(plan, invalid, folder)``,
+    ``invalid`` the members' error messages by folder name. Raises :class:`CaseError` as
+    :func:`sweep` does (every member invalid, a bad ``vary``)."""
+    case_path, base, pl, root = _inputs(case, vary, zipped, overrides, out)
+    return pl, _check_members(case_path, base, pl, root), root
+
+
+def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
+          scheduler=None, workers: int | None = None, threads: int | None = None,
+          overrides: Mapping[str, Any] | None = None, overwrite: bool = False,
+          progress: bool = True):
+    """Run ``case`` (a TOML path or a bundled case name) once per member of ``vary`` (dotted
+    key -> list of values: their Cartesian product, or their zip with ``zipped``) and return
+    the gathered records, the Dataset written to ``OUT/sweep.nc`` (``out``; default
+    ``results/sweep_<case>``).
+
+    ``overrides`` are dotted keys set in every member. ``scheduler`` is the address of a
+    running ``dask.distributed`` scheduler (``"tcp://host:8786"``) or a ``Client``; by
+    default a local cluster of ``workers`` processes (default: one per core, at most one per
+    member) runs the members, each on ``threads`` numba threads (default: the cores shared
+    out, so that workers x threads = cores; on a given scheduler, the cores of each worker's
+    host shared by the task threads of the workers there). ``overwrite`` replaces another sweep in ``out``; the same sweep
+    again reuses its completed members and resumes the unfinished ones. Raises
+    :class:`CaseError` for bad input (every member invalid, a bad ``vary``, an unusable
+    ``out``); a member's failure is recorded in the Dataset (``status``, ``error``).
+    """
+    t0 = time.perf_counter()
     for flag, n in (("--workers", workers), ("--threads", threads)):
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise CaseError(flag, None, f"value {n!r}: give a whole number >= 1")
-    case_path = str(Path(find_case(case, Plugins())).resolve())
-    root = Path(out if out is not None else Path("results") / f"sweep_{Path(case_path).stem}")
-    root = root.resolve()
+    case_path, base, pl, root = _inputs(case, vary, zipped, overrides, out)
     bad = _check_members(case_path, base, pl, root)
     meta = {"written_by": "sphframe sweep", "case": case_path, "plan": pl.as_dict(),
             "overrides": base}

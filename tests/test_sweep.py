@@ -246,3 +246,17 @@ def test_the_resolution_study_example_reads_sweep_nc(tmp_path, capsys):
     errors = [float(r.split("|")[4].strip().rstrip(" %")) for r in rows]
     assert all(0.0 < e < 20.0 for e in errors), errors
     assert (tmp_path / "mm.png").stat().st_size > 10_000
+
+
+def test_dry_run_lists_and_checks_the_members_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "d"
+    rc = main(["sweep", "dam_break", "--vary", "particles.dx_m=0.02,-1", "--dry-run",
+               "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 2 and not out.exists()
+    assert "sweep: 2 members (particles.dx_m)" in text
+    assert "000_dx_m=0.02: particles.dx_m = 0.02\n  001_dx_m=-1:" in text
+    assert "invalid:" in text and "must be > 0" in text and text.count("invalid:") == 1
+    assert main(["sweep", "dam_break", "--vary", "particles.dx_m=0.02,0.01", "--dry-run",
+                 "--out", str(out)]) == 0
+    assert not out.exists()
