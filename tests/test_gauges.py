@@ -113,6 +113,19 @@ def test_gauge_file_layout_is_the_contract(still):
         assert ds.attrs["sphframe_version"] == sphframe.__version__
 
 
+@pytest.mark.parametrize("table, key", [
+    ({"type": "elevation", "x_m": 5.0}, "gauges.g.x_m"),
+    ({"type": "pressure_probe", "x_m": -2.0, "y_m": 0.2}, "gauges.g.x_m"),
+    ({"type": "velocity_probe", "x_m": 0.5, "y_m": -3.0}, "gauges.g.y_m"),
+])
+def test_a_gauge_outside_the_domain_is_refused_with_its_key(table, key):
+    # the still tank's particles span x = -0.05 to 1.05 m, y from -0.05 m (an open top)
+    with pytest.raises(sphframe.CaseError, match=rf"{key}.*outside the domain"):
+        sphframe.prepare("still_tank", {"gauges": {"g": table}})
+    sphframe.prepare("still_tank", {"gauges": {"g": {"type": "pressure_probe", "x_m": 0.5,
+                                                     "y_m": 3.0}}})   # above: a splash's
+
+
 def test_a_gauge_table_without_a_known_type_is_refused(tmp_path):
     with pytest.raises(sphframe.CaseError, match=r"gauges\.g1.*unknown gauge type 'g1'"):
         sphframe.prepare("still_tank", {"gauges": {"g1": {"x_m": 0.3}}})

@@ -103,6 +103,19 @@ def _extreme_x(pos, n_fluid, y_max, sign):
     return best
 
 
+def _check_inside(gauge, p, axes) -> None:
+    """A gauge beside or below every particle (fluid and walls) can never read anything:
+    refuse it, naming the key, the value and the domain's span. Above them is allowed: an
+    open tank's splash may fly there."""
+    for axis, name in axes:
+        value = float(gauge.p[name])
+        lo, hi = float(p.position[: p.n, axis].min()), float(p.position[: p.n, axis].max())
+        if value < lo or (value > hi and axis != p.dim - 1):
+            raise CaseError(gauge.ctx.source, f"gauges.{gauge.name}.{name}",
+                            f"value {value:g} is outside the domain: the particles span "
+                            f"{'xyz'[axis]} = {lo:g} to {hi:g} m")
+
+
 def _still_water(ctx):
     return float(max(b["hi_m"][1] for b in ctx.case["fluid"]["blocks"]))
 
@@ -121,6 +134,7 @@ class Elevation(Gauge):
     }
 
     def setup(self, p):
+        _check_inside(self, p, [(0, "x_m")])
         self.level = (self.p["still_water_m"] if self.p["still_water_m"] is not None
                       else _still_water(self.ctx))
         self.strip = np.zeros(p.n_fluid, dtype=np.int64)
@@ -147,6 +161,7 @@ class _Probe(Gauge):
     }
 
     def setup(self, p):
+        _check_inside(self, p, [(0, "x_m"), (1, "y_m")])
         self.kern = self.ctx.kernel.tuple
         self.support = self.ctx.kernel.support
         self.out = np.zeros(len(self.variables))
