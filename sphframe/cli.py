@@ -8,6 +8,9 @@ Exit codes (also in docs/user-guide.md):
 * 2 bad input (the message names the file, the key, the value and what is allowed);
 * 130 / 143 stopped by SIGINT (Ctrl-C) / SIGTERM after a frame, a checkpoint and
   summary.json were written: ``sphframe run --resume RUN_DIR`` continues it.
+
+``sphframe sweep``: 0 every member completed, 1 one did not (sweep.nc is written either
+way), 2 bad input (nothing runs).
 """
 
 from __future__ import annotations
