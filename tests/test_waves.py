@@ -99,7 +99,9 @@ def test_regular_waves_at_dx_0_02_travel_within_3_percent_of_the_linear_celerity
                        output__writers=[], output__progress=False,
                        fluid__blocks=[{"lo_m": [0.0, 0.0], "hi_m": [8.5, 0.64]}],
                        boundaries__tank={"origin_m": [-0.32, 0.0], "size_m": [8.82, 1.2]},
-                       steps__damping_zone={"x_start_m": 6.5, "x_end_m": 8.5})
+                       steps__damping_zone={"x_start_m": 6.5, "x_end_m": 8.5},
+                       # the case's gauges past this flume's end are refused: dropped
+                       **{f"gauges__x{k}": None for k in range(9, 13)})
     assert res.summary["status"] == "completed"
     depth = res.case["boundaries"]["paddle"]["water_depth_m"]
     t0 = 2 * T + 4.0 / wa.group_velocity(T, depth) + T
