@@ -134,7 +134,7 @@ def test_each_member_is_its_own_run_with_its_values(four):
             assert len(g.time) == 31 and np.isfinite(g.pressure.sel(probe="column")).all()
         # members x threads = cores
         summary = json.loads((run / "summary.json").read_text())
-        assert summary["threads"] * 2 == max(2, len(os.sched_getaffinity(0))), summary["threads"]
+        assert summary["threads"] == max(1, len(os.sched_getaffinity(0)) // 2), summary["threads"]
 
 
 def test_the_same_sweep_again_reuses_its_completed_members(four, tmp_path):
