@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -36,7 +37,10 @@ class Param:
     ``kind`` is the Python type (float, int, str, bool, list, dict); ``gt``/``ge``/``le`` bound
     numbers; ``choices`` restricts strings (or is filled at validation time from a registry);
     ``length`` fixes a list's length (``"dim"`` for the spatial dimension); ``item`` is the type of
-    list items. Units belong in the parameter's name (``mu_Pa_s``).
+    list items. ``path`` marks a string that names a file: a relative one is taken relative to
+    the case file's folder and kept absolute in the resolved case, so that the run folder's
+    ``case.toml`` (a rerun, ``--resume``, a sweep's member) finds the same file. Units belong in
+    the parameter's name (``mu_Pa_s``).
     """
 
     default: Any
@@ -48,6 +52,7 @@ class Param:
     choices: tuple | None = None
     length: int | str | None = None
     item: type = float
+    path: bool = False
 
     def describe(self) -> str:
         """What values are allowed, in words (used in error messages and docs)."""
@@ -65,6 +70,11 @@ class Param:
         if self.choices is not None:
             parts.append("one of " + (", ".join(repr(c) for c in self.choices) or "(none registered)"))
         return " ".join(parts)
+
+
+def _is_file_source(src: str) -> bool:
+    """Whether a case's source names a file (not ``<dict>`` or a command-line flag)."""
+    return bool(src) and not src.startswith(("<", "-"))
 
 
 def suggest(name: str, valid) -> str:
@@ -121,6 +131,8 @@ def coerce(value, p: Param, src: str, key: str, dim: int | None = None):
                                           "(is a plugin missing or disabled? see `sphframe plugins`)")
             raise CaseError(src, key, f"value {value!r} is not allowed{suggest(value, p.choices)}: "
                                       f"must be one of {', '.join(map(repr, p.choices))}")
+        if p.path and value and not os.path.isabs(value) and _is_file_source(src):
+            value = os.path.abspath(os.path.join(os.path.dirname(src), value))
     elif p.kind is list:
         if not isinstance(value, (list, tuple)):
             raise CaseError(src, key, f"value {value!r} has the wrong type: expected {allowed}")

@@ -266,6 +266,24 @@ def test_bad_paddle_tables_name_the_key(tmp_path, table, match):
         sphframe.prepare(case)
 
 
+def test_a_paddle_file_next_to_the_case_is_found_again_from_the_run_folder(tmp_path):
+    # the path is relative to the case file; the resolved case.toml in the run folder keeps
+    # it absolute, so a rerun of RUN/case.toml (and --resume, a sweep's member) finds it
+    from sphframe.case import to_toml
+
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "cases" / "paddle.csv").write_text("t_s,x_m\n0,0\n0.5,0.01\n1.0,0.0\n")
+    case = _flume(tmp_path)
+    case["boundaries"]["paddle"] = {"type": "piston", "x_m": 0.0, "signal": "file",
+                                    "path": "paddle.csv"}
+    (tmp_path / "cases" / "flume.toml").write_text(to_toml(case))
+    res = sphframe.run(str(tmp_path / "cases" / "flume.toml"), out=str(tmp_path / "run"),
+                       run__max_steps=2)
+    assert res.case["boundaries"]["paddle"]["path"] == str(tmp_path / "cases" / "paddle.csv")
+    again = sphframe.prepare(str(res.out_dir / "case.toml"), {"out": str(tmp_path / "again")})
+    assert again.case["boundaries"]["paddle"]["path"] == str(tmp_path / "cases" / "paddle.csv")
+
+
 def test_a_paddle_file_with_a_bad_line_names_the_line(tmp_path):
     csv = tmp_path / "paddle.csv"
     csv.write_text("t_s,x_m\n0,0\n0.5,0.01\n1.0,oops\n")

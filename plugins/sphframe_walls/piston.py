@@ -118,7 +118,7 @@ class Piston(Boundary):
                               "back to rest over the last [s]; default: half the first "
                               "segment's period", ge=0.0),
         "path": Param("", "file: CSV of t_s, x_m (displacement from x_m), relative to the "
-                          "case file", str),
+                          "case file", str, path=True),
         "bottom_m": Param(None, "y of the paddle's lower end [m]; default: the lowest fluid "
                                 "block's floor"),
         "height_m": Param(None, "paddle height [m]; default: twice the water depth", gt=0.0),
