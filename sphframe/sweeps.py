@@ -299,8 +299,24 @@ def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
     import xarray as xr
 
     parts = [_member_dataset(root, pl, m, records[m.folder]) for m in pl.members]
-    ds = xr.merge(parts, join="outer", compat="no_conflicts",
-                  combine_attrs="drop_conflicts")
+
+    def merge(pieces):
+        return xr.merge(pieces, join="outer", compat="no_conflicts",
+                        combine_attrs="drop_conflicts")
+
+    try:
+        ds = merge(parts)
+    except xr.MergeError:
+        # a varied key moved a gauge: its coordinates (probe_x ...) differ between members,
+        # so they are put on the sweep's dimensions too
+        moved = []
+        for part in parts:
+            names = [c for c in part.coords if c not in part.dims and c not in pl.keys]
+            part = part.reset_coords(names)
+            moved.append(part.assign({n: part[n].expand_dims({d: part[d].values
+                                                              for d in pl.dims})
+                                      for n in names}).set_coords(names))
+        ds = merge(moved)
     for d in pl.dims:   # the values in the order given, not sorted
         ds = ds.reindex({d: [_coord_value(v) for v in pl.coords[d]]})
     for k in pl.keys:

@@ -260,3 +260,15 @@ def test_dry_run_lists_and_checks_the_members_and_writes_nothing(tmp_path, capsy
     assert main(["sweep", "dam_break", "--vary", "particles.dx_m=0.02,0.01", "--dry-run",
                  "--out", str(out)]) == 0
     assert not out.exists()
+
+
+def test_a_varied_gauge_position_is_gathered_on_the_sweep_s_dimension(tmp_path):
+    ds = sphframe.sweep("dam_break", {"gauges.column.x_m": [0.3, 0.5]}, out=tmp_path / "g",
+                        workers=1, overrides={**SMALL, "time.end_s": 0.05}, progress=False)
+    assert ds.status.values.tolist() == ["completed", "completed"]
+    assert ds.probe_x.dims == ("gauges.column.x_m", "probe")
+    assert ds.probe_x.sel(probe="column").values.tolist() == [0.3, 0.5]
+    assert ds.probe_x.sel(probe="buchner").values.tolist() == [3.22, 3.22]
+    # the column's pressure differs where the probe moved, and each is its own member's
+    p = ds.pressure.sel(probe="column").isel(time=-1).values
+    assert np.all(np.isfinite(p)) and p[0] != p[1]
