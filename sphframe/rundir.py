@@ -40,7 +40,7 @@ def claim(folder: Path, source: str, overwrite: bool = False, case_name: str = "
                             f"value {str(folder)!r} holds an earlier run; use --overwrite to "
                             f"replace it (overwrite=True in Python), --resume {folder} to "
                             "continue it, or --out for another folder")
-        _clear(folder)
+        clear(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         write_text(folder / MARKER, json.dumps({"written_by": "sphframe run",
@@ -50,8 +50,9 @@ def claim(folder: Path, source: str, overwrite: bool = False, case_name: str = "
                         f"{e.strerror or e}") from None
 
 
-def _clear(folder: Path) -> None:
-    """Delete the contents of a marked run folder (the folder itself stays)."""
+def clear(folder: Path) -> None:
+    """Delete the contents of a folder sphframe owns, a run's or a sweep's (the folder
+    itself stays; a link inside is removed, not followed)."""
     for entry in folder.iterdir():
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry)

@@ -26,7 +26,6 @@ import json
 import math
 import os
 import re
-import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from typing import Any, Mapping, Sequence
 from .case import _toml_value, parse_value
 from .errors import CaseError
 from .fileio import atomic_path, write_json
+from .rundir import clear
 
 #: the folder of the members, under the sweep's folder
 MEMBERS = "members"
@@ -398,8 +398,7 @@ def _claim(root: Path, meta: dict, overwrite: bool) -> None:
                                              "values or other --set): use --overwrite to "
                                              "replace it, or another --out")
         if overwrite:
-            for entry in root.iterdir():
-                shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+            clear(root)
     try:
         write_json(root / PLAN, meta)
     except OSError as e:

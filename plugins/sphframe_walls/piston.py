@@ -188,10 +188,8 @@ class Piston(Boundary):
             return Composed(segs, p["blend_s"], ramp)
         if not p["path"]:
             raise CaseError(src, f"{key}.path", "missing: signal = 'file' needs a CSV path")
-        path = Path(p["path"])
-        if not path.is_absolute():
-            path = Path(src).parent / path
-        return Table(*_read_table(path, src, f"{key}.path"))
+        # made absolute against the case file when the case was resolved (Param path=True)
+        return Table(*_read_table(Path(p["path"]), src, f"{key}.path"))
 
     # the paddle's particles, relative to the face
     def _columns(self):
