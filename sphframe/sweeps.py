@@ -168,31 +168,45 @@ def _read_summary(folder: Path) -> dict | None:
         return None
 
 
-def _worker_threads() -> int:
+def _host_slots(client) -> dict[str, int]:
+    """Task threads per host among the workers ``client``'s scheduler knows now
+    (``{"10.0.0.7": 2}``)."""
+    try:
+        workers = client.scheduler_info(n_workers=-1)["workers"]
+    except TypeError:   # distributed before 2025: every worker by default
+        workers = client.scheduler_info()["workers"]
+    slots: dict[str, int] = {}
+    for addr, w in workers.items():
+        host = addr.rsplit(":", 1)[0]
+        slots[host] = slots.get(host, 0) + int(w["nthreads"])
+    return slots
+
+
+def _worker_threads(planned: Mapping[str, int] | None = None) -> int:
     """Numba threads for a member on this worker: the cores this process may use shared by
     the task threads of every worker on its host, so that members x threads = cores there
-    (``dask worker --nworkers 2 --nthreads 1`` on a 16-core node: 8 each)."""
+    (``dask worker --nworkers 2 --nthreads 1`` on a 16-core node: 8 each).
+
+    ``planned`` is the per-host count the sweep saw when it submitted its members. The larger
+    of it and today's count is used, so that a member rerun while a lost worker's nanny is
+    still restarting it does not take that worker's cores as well."""
     cores = _cores()
     try:
         from distributed import get_client, get_worker
         me = get_worker()
         host = me.address.rsplit(":", 1)[0]
-        client = get_client()
-        try:
-            workers = client.scheduler_info(n_workers=-1)["workers"]
-        except TypeError:   # distributed before 2025: every worker by default
-            workers = client.scheduler_info()["workers"]
-        slots = sum(w["nthreads"] for a, w in workers.items()
-                    if a.rsplit(":", 1)[0] == host) or me.state.nthreads
+        slots = max(_host_slots(get_client()).get(host, 0), (planned or {}).get(host, 0))
+        slots = slots or me.state.nthreads
     except Exception:  # noqa: BLE001 - not on a worker, or no scheduler to ask: one slot
         slots = 1
     return max(1, cores // max(1, slots))
 
 
-def run_member(case: str, overrides: dict, folder: str, threads: int | None = None) -> dict:
+def run_member(case: str, overrides: dict, folder: str, threads: int | None = None,
+               planned: Mapping[str, int] | None = None) -> dict:
     """Run one member (the Dask task; it never raises): ``case`` (a path) with ``overrides``
     (dotted keys) in ``folder`` on ``threads`` numba threads (None: this worker's share of
-    its cores). A completed member is reused; a member with a checkpoint and no final status
+    its host's cores, ``planned`` being the task threads per host when the sweep began). A completed member is reused; a member with a checkpoint and no final status
     (its worker was lost, or it was interrupted) is resumed. Returns ``{"status", "error",
     "how", "wall_s"}``, ``how`` one of ``"ran"``, ``"resumed"``, ``"reused"``."""
     from . import checkpoint, rundir
@@ -204,7 +218,7 @@ def run_member(case: str, overrides: dict, folder: str, threads: int | None = No
     done = _read_summary(out)
     if done is not None and done.get("status") == "completed":
         return {"status": "completed", "error": "", "how": "reused", "wall_s": 0.0}
-    n = threads or _worker_threads()
+    n = threads or _worker_threads(planned)
     unfinished = done is None or done.get("status") == "interrupted"
     how = "resumed" if unfinished and rundir.is_run(out) and checkpoint.listing(out) else "ran"
     try:
@@ -548,12 +562,13 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
     from distributed import as_completed
 
     token = f"{os.getpid()}-{time.time_ns()}"
+    planned = _host_slots(client) if per is None else None
     try:
         futures = {}
         for m in todo:
             (root / MEMBERS).mkdir(parents=True, exist_ok=True)
             fut = client.submit(run_member, case_path, {**base, **m.values},
-                                str(root / MEMBERS / m.folder), per,
+                                str(root / MEMBERS / m.folder), per, planned,
                                 key=f"sphframe-{m.folder}-{token}", pure=False)
             futures[fut] = m
         mine = {f.key for f in futures}

@@ -226,6 +226,23 @@ def test_a_killed_worker_s_member_resumes_from_its_checkpoint(tmp_path):
     assert gt[-1] == pytest.approx(1.0) and len(gt) == 101
 
 
+def test_a_rerun_member_keeps_its_share_while_a_lost_worker_restarts():
+    """A member rerun on the one worker left on a host, while the lost worker's nanny is
+    restarting it, takes the share the sweep planned, not the whole host (CI saw 2 threads
+    on 2 cores here before the plan was passed along)."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        (host, alive), = sweeps._host_slots(client).items()
+        cores = len(os.sched_getaffinity(0))
+        assert alive == 1
+        assert client.submit(sweeps._worker_threads, None, pure=False).result() == cores
+        planned = {host: 2}   # two task threads on this host when the sweep began
+        share = client.submit(sweeps._worker_threads, planned, pure=False).result()
+        assert share == max(1, cores // 2)
+
+
 def test_the_resolution_study_example_reads_sweep_nc(tmp_path, capsys):
     """docs/examples/sweep_martin_moyce.py on a two-member sweep of martin_moyce: a table
     row and a curve per spacing, from sweep.nc alone."""
