@@ -35,10 +35,12 @@ from typing import Any, Mapping, Sequence
 from .case import _toml_value, parse_value
 from .errors import CaseError
 from .fileio import atomic_path, write_json
+from .folderlock import FolderLock
 from .rundir import clear
 
 #: the folder of the members, under the sweep's folder
 MEMBERS = "members"
+LOCK_SUFFIX = ".lock"   # beside each member folder, which a fresh run clears
 #: the sweep's plan, written before anything runs: what a rerun must match to reuse members
 PLAN = "sweep.json"
 #: the gathered records
@@ -206,15 +208,36 @@ def run_member(case: str, overrides: dict, folder: str, threads: int | None = No
                planned: Mapping[str, int] | None = None) -> dict:
     """Run one member (the Dask task; it never raises): ``case`` (a path) with ``overrides``
     (dotted keys) in ``folder`` on ``threads`` numba threads (None: this worker's share of
-    its host's cores, ``planned`` being the task threads per host when the sweep began). A completed member is reused; a member with a checkpoint and no final status
-    (its worker was lost, or it was interrupted) is resumed. Returns ``{"status", "error",
-    "how", "wall_s"}``, ``how`` one of ``"ran"``, ``"resumed"``, ``"reused"``."""
+    its host's cores, ``planned`` being the task threads per host when the sweep began).
+    A completed member is reused; a member with a checkpoint and no final status (its worker
+    was lost, or it was interrupted) is resumed. Returns ``{"status", "error", "how",
+    "wall_s"}``, ``how`` one of ``"ran"``, ``"resumed"``, ``"reused"``; ``wall_s`` leaves
+    out any wait for the lock.
+
+    One process at a time runs a member: another one started on it (Dask rerunning a task
+    it thinks lost while the first still runs, or the same sweep started twice) waits on the
+    lock file beside its folder, then reuses or resumes what the first left.
+    """
+    out = Path(folder)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        lock = FolderLock(out.with_name(out.name + LOCK_SUFFIX))
+        lock.acquire()
+    except OSError as e:
+        return {"status": "failed", "error": f"cannot lock {out}: {e}", "how": "ran",
+                "wall_s": 0.0}
+    try:
+        return _run_member_locked(case, overrides, out, threads, planned)
+    finally:
+        lock.release()
+
+
+def _run_member_locked(case, overrides, out: Path, threads, planned) -> dict:
     from . import checkpoint, rundir
     from .api import resume, run
     from .errors import PluginError, PluginFailed, RunAborted, RunInterrupted
 
     t0 = time.perf_counter()
-    out = Path(folder)
     done = _read_summary(out)
     if done is not None and done.get("status") == "completed":
         return {"status": "completed", "error": "", "how": "reused", "wall_s": 0.0}

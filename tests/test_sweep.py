@@ -243,6 +243,35 @@ def test_a_rerun_member_keeps_its_share_while_a_lost_worker_restarts():
         assert share == max(1, cores // 2)
 
 
+def test_a_member_started_twice_runs_once_and_the_second_reuses_it(tmp_path):
+    """Dask rerunning a member it thinks lost while the first process still runs it (a
+    network partition): the second waits on the member's lock and then reuses the first's
+    completed run instead of writing over it."""
+    from sphframe.folderlock import FolderLock
+
+    folder = tmp_path / "members" / "000_end_s=0.2"
+    folder.parent.mkdir(parents=True)
+    case = str(Path(sphframe.__file__).resolve().parents[1] / "cases" / "dam_break.toml")
+    over = {"particles.dx_m": 0.04, "time.end_s": 0.2, "output.writers": []}
+    first = FolderLock(folder.with_name(folder.name + sweeps.LOCK_SUFFIX),
+                       heartbeat_s=0.05, stale_s=0.3, poll_s=0.02)
+    first.acquire()
+    second = {}
+    t = threading.Thread(target=lambda: second.update(
+        sweeps.run_member(case, over, str(folder), 1)), daemon=True)
+    t.start()
+    time.sleep(0.5)
+    assert not folder.exists() and not second   # waiting, not writing
+    ran = sweeps._run_member_locked(case, over, folder, 1, None)   # the first process
+    stamp = (folder / "summary.json").stat().st_mtime_ns
+    first.release()
+    t.join(60)
+    assert ran["status"] == "completed" and ran["how"] == "ran"
+    assert second["status"] == "completed" and second["how"] == "reused"
+    assert (folder / "summary.json").stat().st_mtime_ns == stamp
+    assert not first.path.exists()
+
+
 def test_the_resolution_study_example_reads_sweep_nc(tmp_path, capsys):
     """docs/examples/sweep_martin_moyce.py on a two-member sweep of martin_moyce: a table
     row and a curve per spacing, from sweep.nc alone."""
