@@ -19,6 +19,15 @@ SHORTCUTS = {"tf": "time.end_s", "dx": "particles.dx_m", "dt": "time.dt_s",
              "out": "output.dir", "threads": "run.threads"}
 
 
+def expand_shortcuts(keys: Mapping[str, Any] | None) -> tuple[dict, dict]:
+    """``keys`` (dotted case keys or the :data:`SHORTCUTS`) as dotted keys, and the keys that
+    a shortcut implies: a given ``dt`` is a fixed step, ``{"time.step": "fixed"}``, unless
+    ``keys`` set ``time.step`` themselves."""
+    dotted = {SHORTCUTS.get(k, k): v for k, v in (keys or {}).items()}
+    fixed = (keys or {}).get("dt") is not None and "time.step" not in dotted
+    return dotted, ({"time.step": "fixed"} if fixed else {})
+
+
 @dataclass
 class RunResult:
     """What :func:`run` returns: final ``particles``, the ``summary`` dict, the resolved
@@ -108,11 +117,8 @@ def load_case(case: str | Path | Mapping, overrides: Mapping[str, Any] | None = 
     if raw is None:
         path = find_case(case, pl)
         raw, src = read_toml(path), str(path)
-    dotted = {}
-    for k, v in (overrides or {}).items():
-        dotted[SHORTCUTS.get(k, k)] = v
-        if k == "dt" and v is not None:   # a given step is a fixed step
-            dotted.setdefault("time.step", "fixed")
+    dotted, implied = expand_shortcuts(overrides)
+    dotted.update(implied)
     law = dotted.get("rheology.law")
     table = raw.get("rheology") if isinstance(raw, dict) else None
     if isinstance(law, str) and isinstance(table, dict) and table.get("law") != law:

@@ -39,12 +39,17 @@ def _set_overrides(args) -> dict:
     """The ``--set KEY=VALUE`` items as dotted keys."""
     out = {}
     for item in args.set or []:
-        k, eq, v = item.partition("=")
-        if not eq or not k.strip():
-            raise CaseError("--set", None, f"{item!r} is not KEY=VALUE, e.g. "
-                                           "--set output.interval_s=0.02")
-        out[k.strip()] = parse_value(v.strip())
+        k, v = _key_and_text(item, "--set", "KEY=VALUE", "output.interval_s=0.02")
+        out[k] = parse_value(v)
     return out
+
+
+def _key_and_text(item: str, flag: str, form: str, example: str) -> tuple[str, str]:
+    """``KEY=TEXT`` split at its first ``=``, both stripped; CaseError naming ``flag`` else."""
+    k, eq, v = item.partition("=")
+    if not eq or not k.strip():
+        raise CaseError(flag, None, f"{item!r} is not {form}, e.g. {flag} {example}")
+    return k.strip(), v.strip()
 
 
 def _start_message(sim, t_s: float) -> None:
@@ -120,13 +125,10 @@ def cmd_sweep(args) -> int:
     from .sweeps import parse_values, sweep
     vary = {}
     for item in args.vary:
-        k, eq, v = item.partition("=")
-        if not eq or not k.strip():
-            raise CaseError("--vary", None, f"{item!r} is not KEY=V1,V2,..., e.g. "
-                                            "--vary particles.dx_m=0.02,0.01")
-        if k.strip() in vary:
-            raise CaseError("--vary", k.strip(), "is varied twice")
-        vary[k.strip()] = parse_values(v.strip(), f"--vary {k.strip()}")
+        k, v = _key_and_text(item, "--vary", "KEY=V1,V2,...", "particles.dx_m=0.02,0.01")
+        if k in vary:
+            raise CaseError("--vary", k, "is varied twice")
+        vary[k] = parse_values(v, f"--vary {k}")
     if args.dry_run:
         from .sweeps import check
         pl, bad, root = check(args.case, vary, zipped=args.zip, out=args.out,

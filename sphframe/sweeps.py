@@ -37,6 +37,7 @@ from .errors import CaseError
 from .fileio import atomic_path, write_json
 from .folderlock import FolderLock
 from .rundir import clear
+from .threads import usable_cores
 
 #: the folder of the members, under the sweep's folder
 MEMBERS = "members"
@@ -192,7 +193,7 @@ def _worker_threads(planned: Mapping[str, int] | None = None) -> int:
     ``planned`` is the per-host count the sweep saw when it submitted its members. The larger
     of it and today's count is used, so that a member rerun while a lost worker's nanny is
     still restarting it does not take that worker's cores as well."""
-    cores = _cores()
+    cores = usable_cores()
     try:
         from distributed import get_client, get_worker
         me = get_worker()
@@ -465,23 +466,17 @@ class _Progress:
               f"running, {waiting} waiting | {name}: {end}", file=sys.stderr, flush=True)
 
 
-def _dotted(keys: Mapping[str, Any] | None, what: str) -> dict:
-    """Dotted keys, the shortcuts of :func:`sphframe.run` expanded; the sweep owns the
-    members' folders and thread counts."""
-    from .api import SHORTCUTS
+def _dotted(keys: Mapping[str, Any] | None, what: str) -> tuple[dict, dict]:
+    """Dotted keys and the keys their shortcuts imply (:func:`sphframe.api.expand_shortcuts`);
+    the sweep owns the members' folders and thread counts."""
+    from .api import expand_shortcuts
 
-    out = {}
-    for k, v in (keys or {}).items():
-        key = SHORTCUTS.get(k, k)
-        if key in ("output.dir", "run.threads"):
+    out, implied = expand_shortcuts(keys)
+    for key in ("output.dir", "run.threads"):
+        if key in out:
             raise CaseError(what, key, "is set by the sweep for each member (use --out for "
                                        "the sweep's folder and --threads for its threads)")
-        out[key] = v
-    return out
-
-
-def _cores() -> int:
-    return len(os.sched_getaffinity(0))
+    return out, implied
 
 
 def _local_cluster(n_workers: int):
@@ -512,11 +507,11 @@ def _inputs(case, vary, zipped, overrides, out):
     from .api import find_case
     from .plugins import Plugins
 
-    base = _dotted(overrides, "--set")
+    base, implied = _dotted(overrides, "--set")
     if isinstance(vary, Mapping):
-        if "dt" in vary or "dt" in (overrides or {}):   # a given step is a fixed step
-            base.setdefault("time.step", "fixed")
-        vary = _dotted(vary, "--vary")
+        vary, more = _dotted(vary, "--vary")
+        implied = {k: v for k, v in {**implied, **more}.items() if k not in vary}
+    base = {**implied, **base}
     pl = plan(vary, zipped)
     both = sorted(set(base) & set(pl.keys))
     if both:
@@ -572,7 +567,7 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
     todo = [m for m in pl.members if m.folder not in bad]
     cluster = own = None
     if scheduler is None:
-        cores = _cores()
+        cores = usable_cores()
         n_workers = workers or max(1, min(len(todo), cores // (threads or 1)))
         per = threads or max(1, cores // n_workers)
         cluster, client = _local_cluster(n_workers)

@@ -40,11 +40,16 @@ def idle_cores(usable: int, sample_s: float = 0.1) -> int:
     return max(1, min(usable, int(idle + 0.3)))
 
 
+def usable_cores() -> int:
+    """The cores this process may run numba threads on: its CPU affinity, capped by
+    ``NUMBA_NUM_THREADS`` (the most ``run.threads`` may be)."""
+    import numba
+    return min(len(os.sched_getaffinity(0)), numba.config.NUMBA_NUM_THREADS)
+
+
 def threads_for(requested: int) -> int:
     """The thread count for ``run.threads``: as asked, or (0) the idle cores this process may
     use."""
-    import numba
-    most = min(len(os.sched_getaffinity(0)), numba.config.NUMBA_NUM_THREADS)
     if requested:
         return requested
-    return idle_cores(most)
+    return idle_cores(usable_cores())

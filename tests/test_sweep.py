@@ -55,6 +55,20 @@ def test_bad_plans_are_refused_with_the_key(vary, zipped, says):
         sweeps.plan(vary, zipped)
 
 
+def test_shortcuts_expand_as_in_run_and_a_given_dt_is_a_fixed_step(tmp_path):
+    """The sweep spells shortcuts out as sphframe.run does (one rule, in the api): a varied
+    or set ``dt`` fixes the step in every member, unless time.step is given or varied."""
+    _, base, pl, _ = sweeps._inputs("dam_break", {"dt": [1e-3, 2e-3]}, False, {"tf": 0.1},
+                                    tmp_path / "a")
+    assert pl.keys == ["time.dt_s"] and base == {"time.step": "fixed", "time.end_s": 0.1}
+    _, base, _, _ = sweeps._inputs("dam_break", {"dx": [0.04, 0.02]}, False,
+                                   {"dt": 1e-3, "time.step": "adaptive"}, tmp_path / "b")
+    assert base == {"time.dt_s": 1e-3, "time.step": "adaptive"}
+    _, base, pl, _ = sweeps._inputs("dam_break", {"dt": [1e-3, 2e-3], "time.step":
+                                    ["fixed", "adaptive"]}, True, None, tmp_path / "c")
+    assert base == {} and pl.keys == ["time.dt_s", "time.step"]
+
+
 def test_values_parse_as_toml_or_as_bare_words():
     assert sweeps.parse_values("0.02,0.01,5e-3") == [0.02, 0.01, 0.005]
     assert sweeps.parse_values("newtonian,bingham") == ["newtonian", "bingham"]
@@ -241,6 +255,17 @@ def test_a_rerun_member_keeps_its_share_while_a_lost_worker_restarts():
         planned = {host: 2}   # two task threads on this host when the sweep began
         share = client.submit(sweeps._worker_threads, planned, pure=False).result()
         assert share == max(1, cores // 2)
+
+
+def test_a_member_s_share_never_exceeds_numba_s_thread_limit(monkeypatch):
+    """NUMBA_NUM_THREADS below the cores (usual on clusters) caps a member's threads, which
+    would otherwise be refused as run.threads out of range and the member recorded invalid."""
+    import numba
+
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 1)
+    assert sweeps._worker_threads() == 1   # not on a worker: one slot, capped cores
+    from sphframe.threads import usable_cores
+    assert usable_cores() == 1
 
 
 def test_a_member_started_twice_runs_once_and_the_second_reuses_it(tmp_path):
