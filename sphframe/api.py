@@ -74,8 +74,7 @@ def _override_error(e: CaseError, dotted: Mapping[str, Any]) -> CaseError:
         law_changed = (k == "rheology.law" and key.startswith("rheology.")
                        and key != "rheology.law")
         if key and (related or law_changed):
-            prefix = str(CaseError(e.source, e.key, ""))
-            msg = str(e)[len(prefix):] if str(e).startswith(prefix) else str(e)
+            msg = e.detail
             try:
                 shown = _toml_value(v)
             except TypeError:

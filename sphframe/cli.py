@@ -90,12 +90,14 @@ def cmd_run(args) -> int:
                                                   "--resume RUN_DIR")
         case, plugins, source = load_case(args.case, _overrides(args))
         out_dir = Path(case["output"]["dir"])
-        rundir.claim(out_dir, source, args.overwrite, case["case"]["name"])
+        rundir.check(out_dir, source, args.overwrite)   # refuse early, write nothing yet
         try:
-            sim = Simulation(case, plugins, source)
-        except PluginFailed as e:
+            sim = Simulation(case, plugins, source)     # a bad case is refused here too
+        except PluginFailed as e:   # a crash, not bad input: it gets a record of its own
+            rundir.claim(out_dir, source, args.overwrite, case["case"]["name"])
             _failed_at_setup(case, source, out_dir, e)
             raise
+        rundir.claim(out_dir, source, args.overwrite, case["case"]["name"])
         ckpt = None
     _start_message(sim, sim.t)
     try:
@@ -148,11 +150,18 @@ def cmd_sweep(args) -> int:
 def cmd_check(args) -> int:
     from .api import load_case
     from .scheduler import Simulation
+    from . import rundir
     case, plugins, source = load_case(args.case, _overrides(args))
     sim = Simulation(case, plugins, source)
+    try:
+        replaces = rundir.check(sim.out_dir, source, args.overwrite)
+    except CaseError as e:    # the case is fine, but `sphframe run` would refuse its folder
+        raise CaseError(e.source, e.key, f"the case is valid, but `sphframe run` would "
+                        f"refuse its output folder: {e.detail}") from None
+    then = " (an earlier run there is replaced)" if replaces else ""
     print(f"sphframe: {source}: valid: {sim.particles.n} particles ({sim.particles.n_fluid} "
-          f"fluid), {sim.step_text()}, to t = {case['time']['end_s']:g} s -> {sim.out_dir}",
-          file=sys.stderr)
+          f"fluid), {sim.step_text()}, to t = {case['time']['end_s']:g} s -> {sim.out_dir}"
+          f"{then}", file=sys.stderr)
     return 0
 
 
@@ -211,6 +220,9 @@ def _plugin_detail(pl, name: str) -> int:
             for step, table in e.obj.step_params.items():
                 print(f"  [steps.{step}] defaults: "
                       + ", ".join(f"{k} = {v!r}" for k, v in table.items()))
+            for btype, table in e.obj.boundary_params.items():
+                print(f"  [boundaries.<name>] of type '{btype}' defaults: "
+                      + ", ".join(f"{k} = {v!r}" for k, v in table.items()))
             continue
         for line in (doc or e.doc).splitlines():
             print(f"  {line}".rstrip())
@@ -220,11 +232,30 @@ def _plugin_detail(pl, name: str) -> int:
             continue
         print(f"  parameters ({tables.get(kind, kind)}):")
         width = max(len(k) for k in params)
+        by_scheme = _scheme_defaults(pl, kind, name)
         for key, p in params.items():
             default = repr(p.default)
             print(f"    {key:<{width}}  default {default}; {p.describe()}")
+            if key in by_scheme:
+                print(f"    {'':<{width}}  schemes set: {by_scheme[key]}")
             print(f"    {'':<{width}}  {p.doc}")
+        if by_scheme:
+            print("  (a case runs the default of its scheme.name, 'default' if it names none; "
+                  "a key it sets wins)")
     return 0
+
+
+def _scheme_defaults(pl, kind: str, name: str) -> dict[str, str]:
+    """For a step or boundary type ``name``: key -> "scheme = value, ..." for every named
+    scheme that sets that key's default (plugin default <- scheme <- case file)."""
+    attr = {"operators": "step_params", "boundaries": "boundary_params"}.get(kind)
+    out: dict[str, list[str]] = {}
+    if attr is None:
+        return {}
+    for s in pl.schemes.entries():
+        for key, value in getattr(s.obj, attr).get(name, {}).items():
+            out.setdefault(key, []).append(f"{s.name} = {value!r}")
+    return {k: ", ".join(v) for k, v in out.items()}
 
 
 def cmd_plot(args) -> int:
@@ -310,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument(flag, type=kind, help=text)
     c.add_argument("--out", help="output folder (output.dir)")
     c.add_argument("--set", action="append", metavar="KEY=VALUE", help="set any case key")
+    c.add_argument("--overwrite", action="store_true",
+                   help="check as `sphframe run --overwrite` would: an earlier run in the "
+                        "output folder is then no error")
     c.set_defaults(func=cmd_check)
     sub.add_parser("cases", help="list the bundled cases").set_defaults(func=cmd_cases)
     pp = sub.add_parser("plugins", help="list what each plugin registers; with NAME, one "

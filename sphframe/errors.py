@@ -20,6 +20,7 @@ class CaseError(Exception):
     def __init__(self, source: str, key: str | None, message: str):
         self.source = source
         self.key = key
+        self.detail = one_line(message)   #: the message without its 'source: key' prefix
         where = f"{source}: " if source else ""
         what = f"key '{key}': " if key else ""
         super().__init__(one_line(f"{where}{what}{message}"))

@@ -43,6 +43,12 @@ REGISTRY_KINDS = tuple(REGISTRY_SPECS)
 HOOK_NAMES = tuple(n for n in dir(hookspecs) if n.startswith(HOOK_PREFIX))
 
 
+def installed_entry_points():
+    """The installed plugin packages: every entry point of the ``sphframe`` group, the
+    bundled plugins' and any other package's."""
+    return importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+
+
 def _one_line(text) -> str:
     return "; ".join(s.strip() for s in str(text).splitlines() if s.strip())
 
@@ -122,7 +128,7 @@ class Plugins:
     # ------------------------------------------------------------------ loading
     def _load_entry_points(self) -> list[str]:
         names = []
-        for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        for ep in installed_entry_points():
             names.append(ep.name)
             if self.pm.has_plugin(ep.name) or self.pm.is_blocked(ep.name):
                 continue

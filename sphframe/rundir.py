@@ -23,23 +23,35 @@ def is_run(folder: Path) -> bool:
     return (Path(folder) / MARKER).is_file()
 
 
-def claim(folder: Path, source: str, overwrite: bool = False, case_name: str = "") -> None:
-    """Make ``folder`` ready for a new run: create it, or clear an earlier run's folder when
-    ``overwrite``; refuse (a :class:`CaseError` on ``output.dir``) a folder in use."""
+def check(folder: Path, source: str, overwrite: bool = False) -> bool:
+    """Whether a new run may write into ``folder``, without touching it: ``False`` if it is
+    free (absent or empty), ``True`` if it holds an earlier run that ``overwrite`` lets the
+    run clear; a :class:`CaseError` on ``output.dir`` naming the choices if it is refused."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise CaseError(source, "output.dir", f"value {str(folder)!r} is a file, not a folder")
-    if folder.is_dir() and any(folder.iterdir()):
-        if not is_run(folder):
-            raise CaseError(source, "output.dir",
-                            f"value {str(folder)!r}: the folder is not empty and was not "
-                            "written by sphframe; choose another folder (--out), sphframe "
-                            "will not clear it")
-        if not overwrite:
-            raise CaseError(source, "output.dir",
-                            f"value {str(folder)!r} holds an earlier run; use --overwrite to "
-                            f"replace it (overwrite=True in Python), --resume {folder} to "
-                            "continue it, or --out for another folder")
+    if not (folder.is_dir() and any(folder.iterdir())):
+        return False
+    if not is_run(folder):
+        raise CaseError(source, "output.dir",
+                        f"value {str(folder)!r}: the folder is not empty and was not "
+                        "written by sphframe; choose another folder (--out), sphframe "
+                        "will not clear it")
+    if not overwrite:
+        raise CaseError(source, "output.dir",
+                        f"value {str(folder)!r} holds an earlier run; use --overwrite to "
+                        f"replace it (overwrite=True in Python), --resume {folder} to "
+                        "continue it, or --out for another folder")
+    return True
+
+
+def claim(folder: Path, source: str, overwrite: bool = False, case_name: str = "") -> None:
+    """Make ``folder`` ready for a new run: create it, or clear an earlier run's folder when
+    ``overwrite``; refuse (a :class:`CaseError` on ``output.dir``, see :func:`check`) a
+    folder in use. Call it only once the case is valid in full: a refused case must leave
+    no folder behind."""
+    folder = Path(folder)
+    if check(folder, source, overwrite):
         clear(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,7 @@ output (stdout and stderr together); ``...`` in a line matches any text, and a l
 only ``...`` matches any number of lines. In ```bash blocks every line is a command. A
 ``sphframe`` command with output shown is run and its output compared; one without is
 checked as far as it can be without running it: ``sphframe run`` as ``sphframe check`` (the
-case, every override and the output folder are valid), anything else by the argument parser.
+case, every override and the output folder are valid, ``--overwrite`` included), anything else by the argument parser.
 ``echo $?`` shows the exit code of the command before it. Other programs (pip, pytest, cp) are
 not run. The commands of a page run in order in one scratch folder that holds the
 repository's ``cases/`` and ``tests/`` folders.
@@ -100,7 +100,7 @@ def test_every_command_sample_is_what_the_program_does(page, tmp_path, monkeypat
         args = argv[1:]
         if expected is None and args and args[0] == "run" and "--resume" not in args:
             # not run: validated as `sphframe check` would (case, overrides, output folder)
-            args = ["check"] + [a for a in args[1:] if a != "--overwrite"]
+            args = ["check"] + args[1:]
         elif expected is None:
             ns = cli.build_parser().parse_args(args)
             assert ns.func, where

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,19 +16,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "docs" / "examples" / "sphframe_casson"
 
 
-@pytest.fixture(scope="module")
-def site(tmp_path_factory):
-    """The package installed (not editable) into a folder of its own."""
-    target = tmp_path_factory.mktemp("casson_site")
-    source = tmp_path_factory.mktemp("casson_src") / "sphframe_casson"
-    # a copy, so that the build leaves nothing in the repository
-    shutil.copytree(PACKAGE, source, ignore=shutil.ignore_patterns("build", "*.egg-info",
-                                                                   "__pycache__"))
-    r = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
-                        str(target), str(source)], capture_output=True, text=True,
-                       timeout=300)
-    assert r.returncode == 0, r.stderr
-    return target
+@pytest.fixture
+def site(casson_site):
+    """The package installed (not editable) into a folder of its own (tests/conftest.py)."""
+    return casson_site
 
 
 def _run(site, *args, cwd):
