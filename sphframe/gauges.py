@@ -7,22 +7,83 @@ uniform sampling times and appended to ``gauges.nc``.
 dimension per kind of gauge (``gauge``, ``probe``, ...) whose coordinate holds the gauges'
 table names, with their coordinates (``gauge_x`` [m] ...); the variables over
 ``(time, <kind>)`` (``eta`` [m], ``pressure`` [Pa] ...); boundary variables over ``time``
-(``paddle_x`` [m]). Every variable has CF ``units`` and ``long_name``; the global attributes
-hold the resolved case and the sphframe version. Records are appended and the file synced
-every ``output.gauge_flush_every`` samples, at every checkpoint and at the end: the classic
-format's record count is written on each sync, so a run killed between syncs leaves a file
-that reads up to its last one. A resumed run drops the records after its checkpoint.
+(``paddle_x`` [m]). Every variable has CF ``units`` (UDUNITS-2 strings, "1" for a
+dimensionless number) and a ``long_name``, except that the name variables, strings, have no
+``units``; a gauge or boundary that declares none gets them from its name's suffix
+(:func:`name_units`). The global attributes hold the resolved case and the sphframe
+version. Records are appended and the file synced every ``output.gauge_flush_every``
+samples, at every checkpoint and at the end: the classic format's record count is written on
+each sync, so a run killed between syncs leaves a file that reads up to its last one. A
+resumed run drops the records after its checkpoint.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 
 FILE = "gauges.nc"
+
+#: the units of a quantity named with sphframe's unit suffix (``dx_m``, ``mu_Pa_s``,
+#: ``rate_1_s`` ...), as UDUNITS-2 strings (what CF readers and ``cf_units`` parse), tried
+#: in this order (``_m_s`` before ``_s``)
+UNIT_SUFFIXES = (
+    ("_per_s", "s-1"), ("_1_s", "s-1"), ("_m2_s", "m2 s-1"), ("_m_s2", "m s-2"),
+    ("_m_s", "m s-1"), ("_kg_m3", "kg m-3"), ("_Pa_s", "Pa s"), ("_Pa", "Pa"),
+    ("_bytes", "byte"), ("_gib", "1073741824 byte"), ("_J", "J"), ("_kg", "kg"),
+    ("_s", "s"), ("_m", "m"),
+)
+#: suffixes whose unit UDUNITS-2 cannot write (a non-integer power): no ``units``, this text
+#: as the variable's ``comment``
+UNWRITABLE_UNITS = {"_Pa_sn": "units: Pa s^n, n the power-law index (rheology.n); UDUNITS "
+                              "cannot write a non-integer power, so there is no units attribute"}
+
+
+def _leaf_name(name: str) -> str:
+    """The last part of a dotted name without list indices (``fluid.blocks[0].hi_m`` ->
+    ``hi_m``)."""
+    return re.sub(r"\[\d+\]", "", str(name)).split(".")[-1]
+
+
+def name_units(name: str, numeric: bool = True) -> str | None:
+    """The CF ``units`` of a quantity by the suffix of its (dotted) name's last part, the
+    convention of the case keys and ``summary.json`` (:data:`UNIT_SUFFIXES`): ``dx_m`` "m",
+    ``vmax_m_s`` "m s-1", ``particle_steps_per_s`` "s-1", a ratio ``..._over_dx`` "1".
+    A number whose name has no unit suffix (a count, an index, a ratio) is "1"; a value that
+    is not a number (a string, a label) has no units, None, and so has a name with a suffix of
+    :data:`UNWRITABLE_UNITS` (``K_Pa_sn``)."""
+    if not numeric:
+        return None
+    leaf = _leaf_name(name)
+    if re.search(r"_over_[A-Za-z0-9]+$", leaf):
+        return "1"
+    if any(leaf.endswith(s) for s in UNWRITABLE_UNITS):
+        return None
+    for suffix, unit in UNIT_SUFFIXES:
+        if leaf.endswith(suffix):
+            return unit
+    return "1"
+
+
+def cf_attrs(name: str, attrs: dict | None, what: str, numeric: bool = True) -> dict:
+    """``attrs`` with a ``long_name`` (default: ``name`` and ``what``) and, for a number,
+    ``units`` (default: :func:`name_units`, or a ``comment`` saying why there are none)."""
+    out = dict(attrs or {})
+    if not str(out.get("long_name", "")).strip():
+        out["long_name"] = f"{name} ({what})"
+    if numeric and "units" not in out:
+        unit = name_units(name)
+        if unit is not None:
+            out["units"] = unit
+        else:
+            out.setdefault("comment", next(
+                (t for s, t in UNWRITABLE_UNITS.items() if _leaf_name(name).endswith(s)),
+                "no units"))
+    return out
 
 
 class GaugeRecord:
@@ -148,20 +209,22 @@ class GaugeRecord:
             width = max(len(g.name) for g in members)
             nc.createDimension(f"{dim}_name_length", width)
             names = nc.createVariable(dim, "S1", (dim, f"{dim}_name_length"))
+            # a string: a long_name and no units (CF gives labels none)
             names.long_name = f"{dim} name (its case-file table)"
             names._Encoding = "utf-8"
             names[:] = netCDF4.stringtochar(np.array([g.name for g in members], f"S{width}"))
+            what = f"{dim} of type {type(members[0]).__name__}"
             for cname, (_, attrs) in members[0].coords().items():
                 c = nc.createVariable(cname, "f8", (dim,))
-                c.setncatts(attrs)
+                c.setncatts(cf_attrs(cname, attrs, what))
                 c[:] = [g.coords()[cname][0] for g in members]
             for var, attrs in members[0].variables.items():
                 v = nc.createVariable(var, "f8", ("time", dim), fill_value=np.nan)
-                v.setncatts(attrs)
+                v.setncatts(cf_attrs(var, attrs, what))
                 v.coordinates = " ".join(members[0].coords())
         for var, b, key in self.boundary_vars:
             v = nc.createVariable(var, "f8", ("time",), fill_value=np.nan)
-            v.setncatts(b.gauge_values()[key][1])
+            v.setncatts(cf_attrs(var, b.gauge_values()[key][1], f"boundary {b.name}"))
         nc.close()
         os.replace(tmp, self.path)
         self._open()

@@ -16,7 +16,11 @@ case, a few dotted keys set, and a folder.
 * At the end every member's ``summary.json`` and ``gauges.nc`` are gathered into
   ``OUT/sweep.nc`` (:func:`gather`): one dimension per varied key, named by the dotted key,
   with the values as its coordinate, and the members' ``status`` and ``error`` on those
-  dimensions.
+  dimensions. Every variable and coordinate has a ``long_name`` and, if it is a number, CF
+  ``units`` (UDUNITS-2): a varied key's and a summary number's from its name's suffix
+  (``particles.dx_m`` "m", ``particle_steps_per_s`` "s-1", no suffix "1";
+  :func:`sphframe.gauges.name_units`), ``fluid_mass`` "kg m-1" in 2-D. The summary's integers
+  (counts) are int64, with :data:`INT_FILL` as ``_FillValue`` where a member never reported.
 """
 
 from __future__ import annotations
@@ -267,23 +271,84 @@ def _run_member_locked(case, overrides, out: Path, threads, planned) -> dict:
 
 
 # ------------------------------------------------------------------ gathering
-def _units(name: str) -> str | None:
-    for suffix, unit in (("_m_s", "m/s"), ("_s", "s"), ("_m", "m"), ("_J", "J"),
-                         ("_bytes", "bytes"), ("_kg", "kg")):
-        if name.endswith(suffix):
-            return unit
-    return None
+#: summary.json numbers per metre of depth in 2-D (a 2-D particle's mass is per metre):
+#: their unit, to which " m-1" is added where the member's ``dim`` is 2
+PER_DEPTH = {"fluid_mass": "kg", "energy.E0_J": "J"}
+
+#: the long names of summary.json's own numbers (docs/user-guide.md, "summary.json")
+SUMMARY_NAMES = {
+    "particles": "number of particles (fluid, walls and dummies)",
+    "fluid_particles": "number of fluid particles",
+    "dim": "spatial dimension",
+    "dx_m": "particle spacing",
+    "dt_s": "the last time step",
+    "dt_min_s": "the smallest time step",
+    "dt_max_s": "the largest time step",
+    "steps": "time steps made",
+    "t_end_s": "simulated time reached",
+    "failed_at_s": "time of the step that went bad (an aborted run)",
+    "frames": "frames written",
+    "sessions": "sessions of the run (1, and 1 more for each resume)",
+    "setup_s": "wall-clock time of the set-up",
+    "first_step_s": "wall-clock time of the first step (includes loading compiled code)",
+    "stepping_s": "wall-clock time of the time loop",
+    "wall_s": "wall-clock time of the run",
+    "particle_steps_per_s": "throughput after the first step: particles x steps per second "
+                            "of wall-clock time",
+    "threads": "numba threads used",
+    "neighbour_builds": "rebuilds of the neighbour table",
+    "fluid_outside_walls": "fluid particles beyond a wall at the end",
+    "wall_corrections": "fluid particles put back by the wall safeguard, in total",
+    "vmax_m_s": "largest fluid speed at the end",
+    "fluid_mass": "total fluid mass (per metre of depth in 2-D)",
+    "energy.E0_J": "initial kinetic + potential energy of the fluid (per metre of depth in "
+                   "2-D; potential from the origin)",
+    "energy.max_E_over_E0": "largest fluid energy over its initial value, at the frames",
+    "checkpoints.written": "checkpoints written",
+    "checkpoints.last_bytes": "size of the last checkpoint",
+    "checkpoints.write_s": "wall-clock time spent writing checkpoints",
+}
+
+#: an integer variable's value where a member has none (it failed before reporting), declared
+#: as the variable's ``_FillValue``: netCDF's default for a 32-bit integer (NC_FILL_INT), in
+#: the int64 variables; xarray fills the NaNs as floats before casting, and this one a float
+#: holds exactly (the 64-bit default, -2**63 + 2, would be written as -2**63)
+INT_FILL = -2147483647
+
+
+def _units(name: str, dim=2) -> str | None:
+    """The CF units of the summary.json number ``name`` (dotted) of a ``dim``-D member: by
+    the name's suffix (:func:`sphframe.gauges.name_units`: "1" for a count or a ratio), the
+    masses and energies per metre of depth in 2-D."""
+    from .gauges import name_units
+
+    if name in PER_DEPTH:
+        return PER_DEPTH[name] + (" m-1" if dim == 2 else "")
+    return name_units(name)
+
+
+def _long_name(name: str) -> str:
+    if name in SUMMARY_NAMES:
+        return SUMMARY_NAMES[name]
+    parts = name.split(".")
+    if parts[0] == "solver" and len(parts) >= 3 and parts[-1] in ("mean", "max"):
+        what = "mean" if parts[-1] == "mean" else "largest value"
+        return f"{what} over the steps of the solver's {'.'.join(parts[1:-1])}"
+    if parts[0] == "boundaries" and len(parts) >= 3:
+        return f"boundary {parts[1]}: {'.'.join(parts[2:])} (its diagnostics)"
+    return f"summary.json: {name}"
 
 
 def _numbers(summary: dict, prefix: str = "") -> dict:
-    """The numeric scalars of a summary, nested keys dotted (``energy.max_E_over_E0``)."""
+    """The numeric scalars of a summary, nested keys dotted (``energy.max_E_over_E0``):
+    integers (and true/false, as 1/0) as ints, the others as floats."""
     out = {}
     for k, v in summary.items():
         if isinstance(v, dict):
             out.update(_numbers(v, f"{prefix}{k}."))
-        elif isinstance(v, bool):
+        elif isinstance(v, (bool, int)):
             out[prefix + k] = int(v)
-        elif isinstance(v, (int, float)):
+        elif isinstance(v, float):
             out[prefix + k] = float(v)
     return out
 
@@ -300,6 +365,8 @@ def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
     import numpy as np
     import xarray as xr
 
+    from .gauges import cf_attrs
+
     folder = root / MEMBERS / m.folder
     ds = xr.Dataset()
     gauges = folder / "gauges.nc"
@@ -312,11 +379,12 @@ def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
     summary = _read_summary(folder) if record["status"] != INVALID else None
     for name, value in _numbers(summary or {}).items():
         if name not in ds:
-            attrs = {"long_name": f"summary.json: {name}"}
-            unit = _units(name)
+            attrs = {"long_name": _long_name(name)}
+            unit = _units(name, (summary or {}).get("dim", 2))
             if unit:
                 attrs["units"] = unit
-            ds[name] = ((), value, attrs)
+            ds[name] = ((), np.int64(value) if isinstance(value, int) else value,
+                        cf_attrs(name, attrs, "summary.json"))
     ds["status"] = ((), record["status"], {"long_name": "the member's end: completed, "
                                            "aborted, failed, interrupted, invalid or lost"})
     ds["error"] = ((), record["error"] or "", {"long_name": "why the member did not "
@@ -335,6 +403,8 @@ def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
 
 def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
     import xarray as xr
+
+    from .gauges import cf_attrs
 
     parts = [_member_dataset(root, pl, m, records[m.folder]) for m in pl.members]
 
@@ -357,10 +427,58 @@ def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
         ds = merge(moved)
     for d in pl.dims:   # the values in the order given, not sorted
         ds = ds.reindex({d: [_coord_value(v) for v in pl.coords[d]]})
-    for k in pl.keys:
-        ds[k].attrs["long_name"] = f"case key {k}"
+    for k in pl.keys:   # units by the key's suffix: particles.dx_m "m", rheology.n "1"
+        if k not in pl.dims and all(isinstance(x, int) and not isinstance(x, bool)
+                                    for x in pl.coords[k]):
+            ds = ds.assign_coords({k: ds[k].astype("int64")})   # the zip's join made floats
+        v = ds.variables[k]
+        v.attrs = cf_attrs(k, {**v.attrs, "long_name": f"case key {k}"}, "case key",
+                           v.dtype.kind in "iufb")
+    _integers(ds, parts)
+    _complete_attrs(ds)
     ds.attrs.update(attrs)
     return ds
+
+
+def _integers(ds, parts) -> None:
+    """The summary's integers (counts) back as integers, which the outer join of the members
+    made floats: int64 where every member has a value; else kept as floats with NaN for the
+    missing ones in memory (as ``xarray.open_dataset`` reads them back), written as int64 with
+    :data:`INT_FILL` as their ``_FillValue``."""
+    import numpy as np
+
+    kinds = {}
+    for part in parts:
+        for name, v in part.data_vars.items():
+            kinds.setdefault(name, set()).add(v.dtype.kind)
+    for name, seen in kinds.items():
+        if not seen <= set("iub") or name not in ds.data_vars:
+            continue
+        v = ds.variables[name]
+        if v.dtype.kind == "f" and np.isnan(v.values).any():
+            v.encoding.update({"dtype": "int64", "_FillValue": INT_FILL})
+        else:
+            ds[name] = v.astype("int64")
+            ds.variables[name].encoding.pop("_FillValue", None)
+
+
+def _complete_attrs(ds) -> None:
+    """Every variable and coordinate with a ``long_name`` and, if it is a number, ``units``
+    (what the members' attributes left out, or lost where they differed between members)."""
+    from .gauges import cf_attrs
+
+    dims = ds["dim"].values if "dim" in ds.data_vars else None
+    for name, v in ds.variables.items():
+        numeric = v.dtype.kind in "iufb"
+        if numeric and "units" not in v.attrs and name in PER_DEPTH and dims is not None:
+            present = {int(d) for d in dims.ravel() if d == d and d != INT_FILL}
+            if len(present) == 1:
+                v.attrs["units"] = _units(name, present.pop())
+            else:   # 2-D and 3-D members: per metre of depth in the 2-D ones only
+                v.attrs.setdefault("comment", f"units: {PER_DEPTH[name]} m-1 for the 2-D "
+                                              f"members, {PER_DEPTH[name]} for the 3-D ones")
+                continue
+        v.attrs.update(cf_attrs(name, v.attrs, "sweep", numeric))
 
 
 def gather(out):
