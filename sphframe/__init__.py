@@ -6,7 +6,8 @@ SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 
 from . import linalg, operators
 from .api import RunResult, prepare, resume, run
-from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
+from .errors import (CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted,
+                     RunStoppedAtOnce, StepFailed)
 from .interfaces import (Boundary, BoundarySet, Context, Gauge, Operator, PressureMap,
                          RheologyLaw, Scheme, Writer)
 from .kernels import Kernel
@@ -21,7 +22,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "run", "resume", "prepare", "RunResult", "CaseError", "PluginError", "PluginFailed",
-    "RunAborted", "RunInterrupted", "StepFailed",
+    "RunAborted", "RunInterrupted", "RunStoppedAtOnce", "StepFailed",
     "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
     "Writer", "Gauge",
     "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 
 def one_line(text: str) -> str:
     """``text`` with every non-printable character (newlines, controls, direction marks)
@@ -78,3 +80,29 @@ class RunInterrupted(Exception):
                                                                     step, out_dir)
         super().__init__(f"interrupted at t = {time_s:.6g} s (step {step}); continue it with "
                          f"`sphframe run --resume {out_dir}`")
+
+
+class RunStoppedAtOnce(RunInterrupted):
+    """A second SIGINT or SIGTERM stopped the run at once, in the middle of a step (or of
+    numba compiling it): no frame or checkpoint was written for the stop. ``checkpoint`` is
+    the newest checkpoint of the run (``None`` if none was written yet), the one
+    ``sphframe run --resume`` continues from; summary.json says status ``interrupted``.
+    ``during`` says what was stopped ("in step 12"). Exit code 128 + signal, as for
+    :class:`RunInterrupted`."""
+
+    def __init__(self, signal_number: int, time_s: float, step: int, out_dir,
+                 during: str, checkpoint=None, checkpoint_step: int | None = None):
+        Exception.__init__(self)
+        self.signal_number, self.time_s, self.step, self.out_dir = (signal_number, time_s,
+                                                                    step, out_dir)
+        self.during, self.checkpoint, self.checkpoint_step = during, checkpoint, checkpoint_step
+        name = signal.Signals(signal_number).name
+        what = f"stopped at once by a second {name} at t = {time_s:.6g} s, {during}"
+        if checkpoint is None:
+            kept = ("no checkpoint was written yet, nothing to resume: start the run again "
+                    f"(with --overwrite); summary.json and run.log are in {out_dir}")
+        else:
+            kept = (f"kept: the checkpoint of step {checkpoint_step}, {checkpoint}; continue "
+                    f"with `sphframe run --resume {out_dir}` (it redoes the steps after that "
+                    "checkpoint)")
+        self.args = (f"{what}; {kept}",)

@@ -10,14 +10,28 @@ checkpoint left them.
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numba
 import numpy as np
 
+from .compilewatch import CompileWatch, Ticker
 from .fileio import write_json
+
+#: The progress bar, without and with the time left: that is shown once the step rate is
+#: measured (:data:`RATE_STEPS` steps and :data:`RATE_S` seconds after the last compile).
+BAR = "{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}]"
+BAR_ETA = "{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}]"
+RATE_STEPS, RATE_S = 3, 1.0
+RATE_LONG_S = 5.0   # ... or one step at least, that took this long
+RESTART_S = 0.1     # a step that compiled this long starts the rate's measurement again
+NOTICE_S = 1.0      # the notice of numba compiling comes after it compiled this long ...
+TICK_S = 0.5        # ... and is brought up to date this often
 
 #: What the statuses of summary.json mean (also in docs/user-guide.md).
 STATUSES = {
@@ -45,6 +59,15 @@ class Recorder:
         self.log_path = Path(sim.out_dir) / "run.log"
         self.bar = None
         self.t_loop = None
+        self.compiles = None      # a CompileWatch while the loop runs (the main thread's)
+        self._ticker = None
+        self._screen = threading.Lock()   # the bar or the compile line: one writer at a time
+        self._line = False        # our compile line is on the terminal (no bar yet)
+        self._live = False        # the compile notice is a line kept up to date
+        self._shown = False       # the notice of the open phase of compiling is up
+        self._seen = 0.0          # seconds compiling, at the end of the last step
+        self._mark = None         # (step, t_s, wall) where the step rate is measured from
+        self._events = 0          # compile events, at the end of the last step
         if resume is None:
             self.frame_no = 1
             self.next_out = min(self.interval, self.t_end)
@@ -99,12 +122,105 @@ class Recorder:
             self.frame()
         case = sim.case
         if case["output"]["progress"] and sys.stderr.isatty():
-            from tqdm import tqdm
-            self.bar = tqdm(total=self.t_end, initial=sim.state.t_s, unit="s",
-                            desc=case["case"]["name"], leave=False,
-                            bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s "
-                                       "[{elapsed}<{remaining}]")
+            with self._screen:
+                self._clear_line()
+                self.bar = _progress_bar(total=self.t_end, initial=sim.state.t_s, unit="s",
+                                         desc=case["case"]["name"], leave=False,
+                                         bar_format=BAR)
+        self._show_compiling()
         self.t_loop = time.perf_counter()
+        self._mark = (sim.state.step, sim.state.t_s, self.t_loop)
+
+    # ------------------------------------------------------------------ numba compiling
+    def watch_compiles(self) -> None:
+        """From now until :meth:`close_bar`, say when numba compiles kernels (a cache miss:
+        the first run after an install or upgrade), once it has compiled for
+        :data:`NOTICE_S`: where the progress bar is, a line kept up to date (the kernel, the
+        time so far); else a line when it starts and one when it ends. In the main thread
+        only (a sweep's members run quietly)."""
+        if threading.current_thread() is not threading.main_thread() or self.compiles:
+            return
+        self._live = bool(self.sim.case["output"]["progress"]) and sys.stderr.isatty()
+        self.compiles = CompileWatch()
+        self.compiles.opened = self._compile_opened
+        self.compiles.start()
+
+    def _compile_opened(self) -> None:
+        """A phase of compiling began (called inside numba's compiler)."""
+        self._shown = False
+        if self._ticker is None:
+            self._ticker = Ticker(self._show_compiling, TICK_S)
+
+    def _compile_text(self) -> str:
+        w = self.compiles
+        n = w.kernels
+        return (f"compiling numba kernels (first run only: numba caches them) "
+                f"{w.phase_s():.0f} s, {n} so far: {w.current}")
+
+    def _show_compiling(self) -> None:
+        """Put the compile notice up, or refresh it (from the ticker's thread; never waits)."""
+        w = self.compiles
+        if w is None or not self._screen.acquire(blocking=False):
+            return
+        try:
+            if not w.compiling or not (self._shown or w.phase_s() >= NOTICE_S):
+                return
+            first, self._shown = not self._shown, True
+            if not self._live:
+                if first:
+                    print(f"sphframe: compiling numba kernels (now {w.current}); only the "
+                          "first run does, numba caches them ...", file=sys.stderr, flush=True)
+                return
+            text = self._compile_text()
+            if self.bar is not None:
+                self.bar.bar_format = "{l_bar} " + text.replace("{", "{{").replace("}", "}}")
+                self.bar.refresh(nolock=True)    # never wait on the bar's lock here
+            else:
+                width = max(_columns() - 1, 20)
+                line = f"{self.sim.case['case']['name']}: {text}"
+                sys.stderr.write("\r" + line[:width] + "\x1b[K")
+                sys.stderr.flush()
+                self._line = True
+        finally:
+            self._screen.release()
+
+    def _clear_line(self) -> None:
+        if self._line:
+            sys.stderr.write("\r\x1b[K")
+            sys.stderr.flush()
+            self._line = False
+
+    def _compile_closed(self, say: bool = True) -> None:
+        """The phase of compiling is over: the bar as it was, and how long it took (if the
+        notice was up)."""
+        with self._screen:
+            n, seconds = self.compiles.close_phase()
+            say = say and self._shown
+            self._shown = False
+            msg = (f"sphframe: compiled {n} numba kernel{'s' if n != 1 else ''} in "
+                   f"{seconds:.1f} s (cached: the next runs load them)")
+            if self.bar is not None:
+                self.bar.bar_format = BAR_ETA if self.bar.rate_s else BAR
+                if say:
+                    self.bar.write(msg, file=sys.stderr)
+            else:
+                self._clear_line()
+                if say:
+                    print(msg, file=sys.stderr, flush=True)
+
+    def _rate(self, now: float) -> float | None:
+        """Simulated seconds per wall second since the last step that compiled, once
+        measured: over :data:`RATE_STEPS` steps and :data:`RATE_S` seconds at least (or
+        one step of :data:`RATE_LONG_S`)."""
+        if self._mark is None:
+            return None
+        step, t_s, wall = self._mark
+        st = self.sim.state
+        steps, seconds = st.step - step, now - wall
+        if not ((steps >= RATE_STEPS and seconds >= RATE_S)
+                or (steps >= 1 and seconds >= RATE_LONG_S)) or st.t_s <= t_s:
+            return None
+        return (st.t_s - t_s) / seconds
 
     def next_stop(self) -> float:
         """The time the next step must not pass [s]: the next frame, or the end."""
@@ -154,14 +270,41 @@ class Recorder:
             while self.next_out <= st.t_s + self.eps and self.next_out < self.t_end:
                 self.frame_no += 1
                 self.next_out = min(self.frame_no * self.interval, self.t_end)
+        now = time.perf_counter()
+        w = self.compiles
+        if w is not None:
+            seconds, events = w.seconds(), w.events
+            if seconds - self._seen >= RESTART_S:   # numba compiled in this step: the rate
+                self._mark = (st.step, st.t_s, now)   # is measured from here
+            self._seen = seconds
+            if w.compiling and not w.depth and events == self._events:
+                self._compile_closed()          # a step that compiled nothing: it is over
+            self._events = events
         if self.bar is not None:
+            rate = self._rate(now)
+            self.bar.rate_s = rate
+            if not self._shown:   # (else the ticker shows the compile notice)
+                self.bar.bar_format = BAR_ETA if rate else BAR
             self.bar.update(st.dt_s)
         return wrote
 
-    def close_bar(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
+    def close_bar(self, quiet: bool = False) -> None:
+        """Close the progress bar and stop watching numba compile (the end of the loop);
+        ``quiet``: without the closing line of a compile (a run stopped at once)."""
+        if self._ticker is not None:
+            self._ticker.stop()
+            self._ticker = None
+        w = self.compiles
+        if w is not None:
+            w.close()
+            if w.compiling:
+                self._compile_closed(say=not (w.depth or quiet))
+            self.compiles = None
+        with self._screen:
+            self._clear_line()
+            if self.bar is not None:
+                self.bar.close()
+                self.bar = None
 
     # ------------------------------------------------------------------ at the end
     def summary(self, status: str, cause: str | None, failed_at: float | None,
@@ -219,6 +362,30 @@ class Recorder:
             self.log.write(f"# {status}{': ' + cause if cause else ''}\n")
             self.log.close()
         return summary
+
+
+def _columns() -> int:
+    try:
+        return os.get_terminal_size(sys.stderr.fileno()).columns
+    except (OSError, ValueError, AttributeError):
+        return shutil.get_terminal_size().columns
+
+
+def _progress_bar(**kwargs):
+    """A tqdm bar whose time left comes from :attr:`rate_s` [simulated s per wall s], the
+    rate measured after numba compiled (tqdm's own average counts the compile in)."""
+    from tqdm import tqdm
+
+    class Bar(tqdm):
+        rate_s = None
+
+        @property
+        def format_dict(self):
+            d = super().format_dict
+            d["rate"] = self.rate_s
+            return d
+
+    return Bar(**kwargs)
 
 
 def _finite_json(obj):

@@ -25,7 +25,8 @@ from numba import njit
 
 from . import checkpoint, geometry
 from .case import periodic_bounds, periods, to_toml
-from .errors import CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted, StepFailed
+from .errors import (CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted,
+                     RunStoppedAtOnce, StepFailed)
 from .fileio import write_text
 from .gauges import FILE, GaugeRecord
 from .interfaces import BoundarySet, Context
@@ -453,8 +454,12 @@ class Simulation:
             self, self.gauges, self.out_dir, resume=None if resume is None else resume.get("gauges"))
         schedule = checkpoint.Schedule(case["checkpoint"], self.out_dir, st.t_s)
         status, cause, failed_at, error, extra = "completed", None, None, None, {}
+        hard = None         # a second signal stopped the run at once (_StopNow)
+        taken = None        # the step whose start state the snapshot holds
         with _stop_signals() as stop:
             try:
+                stop.armed = True   # from here a second signal stops at once
+                rec.watch_compiles()
                 self._hook("sphframe_run_start", sim=self)
                 if resume is None:
                     self._check()
@@ -467,6 +472,7 @@ class Simulation:
                 while not rec.done():
                     ts = time.perf_counter()
                     self._snapshot.take(st)
+                    taken = st.step
                     t_prev, step_prev = st.t_s, st.step
                     problem = failure = None
                     try:
@@ -507,6 +513,8 @@ class Simulation:
                         self._write_checkpoint(schedule, rec)
                 if status == "completed":
                     self._write_checkpoint(schedule, rec)
+            except _StopNow as e:          # a second SIGINT/SIGTERM, raised where it came
+                hard = e
             except PluginFailed as e:      # a hook that raised
                 status, cause, error = "failed", str(e), e
             except Exception as e:         # a writer or a checkpoint: a full disk, a bug
@@ -519,7 +527,8 @@ class Simulation:
                 error.__cause__ = e
                 status, cause = "failed", str(error)
             finally:
-                rec.close_bar()
+                stop.armed = False
+                rec.close_bar(quiet=hard is not None)
                 closing = [(f"gauges ({FILE})", gauges)]
                 closing += [(f"writer '{w.name}' (close)", w) for w in self.writers]
                 for what, thing in closing:
@@ -529,11 +538,18 @@ class Simulation:
                         if error is None:
                             status, cause = "failed", f"{what}: {_describe(e)}"
                             error = PluginFailed(what, _describe(e))
+        if hard is not None and error is None:
+            status, cause, error = _stopped_at_once(self, hard, taken)
         extra["checkpoints"] = {"written": schedule.written, "last_bytes": schedule.bytes,
                                 "write_s": schedule.write_s}
         if status == "aborted":
             extra["steps"] = extra["failed_step"]
-        self.summary = rec.summary(status, cause, failed_at, extra)
+        try:
+            self.summary = rec.summary(status, cause, failed_at, extra)
+        except Exception:
+            if hard is None:
+                raise
+            self.summary = None   # stopped in the middle of anything: still stop
         if error is not None:
             raise error
         return self.summary
@@ -567,23 +583,75 @@ def _describe(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}{at}"
 
 
+class _StopNow(KeyboardInterrupt):
+    """Raised by the signal handler at a second SIGINT/SIGTERM: the run stops at once, from
+    wherever the main thread was (a step, numba's compiler, a sleep). Not an ``Exception``,
+    so no ``except Exception`` on the way (the time loop's, a plugin's, numba's) holds it;
+    the loop turns it into :class:`RunStoppedAtOnce`, and anything that escapes is still a
+    KeyboardInterrupt (exit code 130)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
 class _StopFlag:
-    signal = None
+    signal = None     # the first SIGINT/SIGTERM: stop after this step
+    now = None        # the second one: stopped at once
+    armed = False     # whether a second one raises _StopNow (inside the time loop's try)
+
+
+def _stopped_at_once(sim: Simulation, hard: _StopNow, taken: int | None):
+    """(status, cause, error) of a run that a second signal stopped in the middle of a step:
+    the state back to the start of that step (for summary.json), and what is kept: the
+    newest checkpoint on disk, which ``--resume`` continues from."""
+    st = sim.state
+    if taken is None:
+        during = f"before step {st.step + 1} ({sim._where})"
+    elif st.step == taken:       # the step had not completed: back to its start
+        during = f"in step {st.step + 1} ({sim._where})"
+        try:
+            sim._snapshot.restore(st)
+        except Exception:   # noqa: BLE001 - for the summary only
+            pass
+    else:
+        during = f"after step {st.step} ({sim._where})"
+    kept = checkpoint.listing(sim.out_dir)
+    newest = kept[-1] if kept else None
+    step = int(newest.stem.rsplit("_", 1)[-1]) if newest is not None else None
+    name = signal.Signals(hard.signum).name
+    return ("interrupted", f"signal {name} twice: stopped at once {during}",
+            RunStoppedAtOnce(hard.signum, st.t_s, st.step, sim.out_dir, during, newest, step))
+
+
+def _say(text: str) -> None:
+    """A line on stderr from a signal handler; over the progress bar's line on a terminal."""
+    os.write(2, (("\r\x1b[K" if os.isatty(2) else "") + text + "\n").encode())
 
 
 @contextmanager
 def _stop_signals():
-    """While running: SIGINT and SIGTERM ask the loop to stop after the current step."""
+    """While running: SIGINT and SIGTERM ask the loop to stop after the current step; a
+    second one stops it at once (:class:`_StopNow` raised in the main thread, wherever it
+    is); a third one, while the stopped run writes summary.json, kills it (the default
+    action)."""
     flag = _StopFlag()
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
 
     def ask(signum, frame):
+        name = signal.Signals(signum).name
         if flag.signal is None:
             flag.signal = signum
-            os.write(2, f"sphframe: {signal.Signals(signum).name}: stopping after this step\n"
-                     .encode())
+            again = "Ctrl-C" if signum == signal.SIGINT else name
+            _say(f"sphframe: {name}: stopping after this step ({again} again stops at once)")
+        elif flag.now is None and flag.armed:
+            flag.now = signum
+            for s in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(s, signal.SIG_DFL)
+            _say(f"sphframe: {name} again: stopping at once")
+            raise _StopNow(signum)
 
     old = {s: signal.signal(s, ask) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

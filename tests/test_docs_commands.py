@@ -79,7 +79,9 @@ def run_cli(argv: list[str]) -> tuple[int, list[str]]:
             rc = cli.main(argv)
         except SystemExit as e:       # argparse: --help, --version, usage errors
             rc = e.code if isinstance(e.code, int) else 2
-    return rc, buf.getvalue().splitlines()
+    # numba's compile notice depends on what this process compiled before, not on the page
+    return rc, [s for s in buf.getvalue().splitlines()
+                if not s.startswith(("sphframe: compiling numba", "sphframe: compiled "))]
 
 
 @pytest.mark.parametrize("page", PAGES)

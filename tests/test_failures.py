@@ -77,7 +77,9 @@ def test_an_exception_in_a_rheology_law_mid_run_names_the_law_exit_1(tmp_path, m
                    "--set", "output.interval_s=0.005"])
     err = capsys.readouterr().err
     assert rc == 1, err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 2   # start + the error
+    # the start and the error (and, on a cold numba cache, the two compile lines)
+    lines = [s for s in err.strip().splitlines() if not s.startswith("sphframe: compil")]
+    assert "Traceback" not in err and len(lines) == 2, err
     assert "rheology law 'exploding' (in step 'viscosity')" in err
     assert "ZeroDivisionError: shear rate out of the law's range" in err
     summary = json.loads((out / "summary.json").read_text())
