@@ -74,6 +74,13 @@ def _which(*present):
     return lambda name: f"/usr/bin/{name}" if name in present else None
 
 
+def _virtual_screen(xvfb: str) -> list[str]:
+    """xvfb-run on a display of its own: ``-a`` searches from a number this process picks, not
+    from 99, where another process's xvfb-run (a second test run, CI beside a developer) may
+    be starting its own server at the same moment."""
+    return [xvfb, "-a", "-n", str(100 + os.getpid() % 20000)]
+
+
 @pytest.mark.parametrize("environ, present, action", [
     ({"CI": "true"}, (), "fail"),
     ({"CI": "true"}, ("xvfb-run",), "fail"),
@@ -205,7 +212,8 @@ def runs(paraview, tmp_path_factory):   # no runs made where ParaView's tests ar
 def test_paraview_opens_every_kind_of_run_folder(paraview, runs, tmp_path):
     pvpython, xvfb = paraview
     out = tmp_path / "paraview.json"
-    r = subprocess.run([xvfb, "-a", pvpython, str(ROOT / "tests" / "paraview" / "check_runs.py"),
+    r = subprocess.run([*_virtual_screen(xvfb), pvpython,
+                        str(ROOT / "tests" / "paraview" / "check_runs.py"),
                         str(out)] + [str(p) for p in runs.values()],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -248,7 +256,7 @@ def test_sphframe_paraview_writes_a_script_that_opens_the_run_styled(paraview, t
     pvpython, xvfb = paraview
     png, report = tmp_path / "scene.png", tmp_path / "scene.json"
     # run from the repository: the script finds its run folder by its own location
-    r = subprocess.run([xvfb, "-a", pvpython, str(script), "--screenshot", str(png),
+    r = subprocess.run([*_virtual_screen(xvfb), pvpython, str(script), "--screenshot", str(png),
                         "--size", "480", "320", "--report", str(report)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -282,7 +290,7 @@ def test_sphframe_paraview_fits_a_long_flume_and_lists_its_gauges_in_order(parav
     assert cli.main(["paraview", str(run)]) == 0
     pvpython, xvfb = paraview
     png, report = tmp_path / "flume.png", tmp_path / "flume.json"
-    r = subprocess.run([xvfb, "-a", pvpython, str(run / "paraview_scene.py"), "--screenshot",
+    r = subprocess.run([*_virtual_screen(xvfb), pvpython, str(run / "paraview_scene.py"), "--screenshot",
                         str(png), "--size", "1400", "500", "--report", str(report)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
