@@ -34,6 +34,13 @@ SCENE = ROOT / "sphframe" / "paraview_scene.py"
 APT_LINE = "sudo apt-get install paraview python3-paraview xvfb xauth"
 
 
+def _virtual_screen(xvfb: str) -> list[str]:
+    """xvfb-run on a display of its own: ``-a`` searches from a number this process picks, not
+    from 99, where another process's xvfb-run (a second test run, CI beside a developer) may
+    be starting its own server at the same moment."""
+    return [xvfb, "-a", "-n", str(100 + os.getpid() % 20000)]
+
+
 def paraview_requirement(environ, which):
     """What to do with the ParaView tests: ("run", (pvpython, xvfb_run)) where both are found by
     ``which`` (shutil.which's signature); else ("fail", why) where ``environ`` has CI=true (CI
@@ -72,13 +79,6 @@ def _scene_module():
 # ------------------------------------------------------------------ without ParaView
 def _which(*present):
     return lambda name: f"/usr/bin/{name}" if name in present else None
-
-
-def _virtual_screen(xvfb: str) -> list[str]:
-    """xvfb-run on a display of its own: ``-a`` searches from a number this process picks, not
-    from 99, where another process's xvfb-run (a second test run, CI beside a developer) may
-    be starting its own server at the same moment."""
-    return [xvfb, "-a", "-n", str(100 + os.getpid() % 20000)]
 
 
 @pytest.mark.parametrize("environ, present, action", [
