@@ -4,7 +4,11 @@ Public API for users (:func:`run`) and plugin authors (base classes, parameters,
 SPH operators in :mod:`sphframe.operators`, the hook marker :data:`hookimpl`).
 """
 
-from . import linalg, operators
+from . import jitcache
+
+jitcache.install()  # before any kernel is defined: a stale numba cache never runs old code
+
+from . import linalg, operators  # noqa: E402
 from .api import RunResult, prepare, resume, run
 from .errors import (CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted,
                      RunStoppedAtOnce, StepFailed)
