@@ -1,7 +1,9 @@
 """Benchmarks of the default scheme (implicit projection, adaptive dt). Never part of the tests.
 
     python bench/bench_default.py scaling [--steps 30] [--scheme projection] [--coarse-cell-over-dx 4]
-    python bench/bench_default.py coldstart               # empty numba cache -> first step,
+    python bench/bench_default.py coldstart               # empty numba cache -> first step:
+                                                          # alone, with its helper, after
+                                                          # `sphframe warmup`; then warm;
                                                           # compile time per dispatcher
     python bench/bench_default.py shared [--steps 1000]   # threads with another busy process
     python bench/bench_default.py solution [--dx 0.01]    # dam break to 1.5 s, time to solution
@@ -146,17 +148,31 @@ def scaling(args):
 
 
 def coldstart(args):
-    with tempfile.TemporaryDirectory() as tmp:
-        cache = Path(tmp) / "numba_cache"
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-        out = {}
-        for label in ("cold", "warm"):
+    """Empty numba cache -> the end of the first step, three ways: the run alone
+    (SPHFRAME_COMPILE_HELPER=0), the run with its helper process (the default), and
+    `sphframe warmup` first; then a warm cache."""
+    out = {}
+    for label in ("cold_alone", "cold_with_helper", "after_warmup", "warm"):
+        with tempfile.TemporaryDirectory() as tmp:
+            cache = Path(tmp) / "numba_cache"
+            env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+            if label == "cold_alone":
+                env["SPHFRAME_COMPILE_HELPER"] = "0"
+            warm_s = None
+            if label in ("after_warmup", "warm"):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "sphframe.cli", "warmup"], env=env,
+                               check=True, capture_output=True)
+                warm_s = time.perf_counter() - t0
+            if label == "warm":  # a run that loads everything, after one that did
+                child(base(tmp, **{"run.max_steps": 1, "particles.dx_m": 0.01}), env)
+            t0 = time.perf_counter()
             r = child(base(tmp, **{"run.max_steps": 1, "particles.dx_m": 0.01}), env)
             out[label] = {"import_and_setup_s": r["import_and_setup_s"],
                           "first_step_s": r["first_step_s"], "process_s": r["process_s"],
+                          "wall_s": time.perf_counter() - t0, "warmup_s": warm_s,
                           "cpu_steal_pct": r["cpu_steal_pct"], "compile_s": r["compile_s"]}
             print(label, out[label], flush=True)
-        shutil.rmtree(cache, ignore_errors=True)
     save("coldstart", out)
 
 

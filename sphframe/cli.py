@@ -165,6 +165,15 @@ def cmd_check(args) -> int:
     return 0
 
 
+def cmd_warmup(args) -> int:
+    from . import warmup
+    if args.jobs is not None and args.jobs < 1:
+        print(f"sphframe: error: --jobs: {args.jobs}: needs 1 or more", file=sys.stderr)
+        return 2
+    warmup.warmup(args.jobs, say=lambda m: print(m, file=sys.stderr, flush=True))
+    return 0
+
+
 def cmd_cases(args) -> int:
     from .plugins import Plugins
     reg = Plugins().cases
@@ -346,6 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "output folder is then no error")
     c.set_defaults(func=cmd_check)
     sub.add_parser("cases", help="list the bundled cases").set_defaults(func=cmd_cases)
+    wu = sub.add_parser("warmup", help="compile the numba kernels of the bundled cases into "
+                        "numba's cache, one process per core (what the first run would "
+                        "otherwise do on one core)")
+    wu.add_argument("--jobs", type=int, default=None,
+                    help="processes (default: one per core)")
+    wu.set_defaults(func=cmd_warmup)
     pp = sub.add_parser("plugins", help="list what each plugin registers; with NAME, one "
                         "item's description and parameters")
     pp.add_argument("name", nargs="?", help="a registered name (a step, law, boundary, writer, "

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from . import checkpoint, geometry
+from . import checkpoint, geometry, warmup
 from .case import periodic_bounds, periods, to_toml
 from .errors import (CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted,
                      RunStoppedAtOnce, StepFailed)
@@ -90,6 +90,7 @@ class Simulation:
 
     def __init__(self, case: dict, plugins, source: str, out_dir: Path | None = None):
         t0 = time.perf_counter()
+        warmup.assist()  # on a cold numba cache a second core compiles from the other end
         self.case, self.plugins, self.source = case, plugins, source
         self.out_dir = Path(out_dir or case["output"]["dir"])
         self._where = "set-up"

@@ -25,13 +25,15 @@ def test_a_wheel_install_registers_the_bundled_cases(tmp_path):
                         str(site), str(wheel)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     probe = ("import sphframe, sphframe_cases; from sphframe.plugins import Plugins; "
+             "from sphframe import warmup; "
              "print(sphframe.__file__); print(sphframe_cases.cases_dir()); "
-             "print(' '.join(Plugins().cases.names()))")
+             "print(' '.join(Plugins().cases.names())); print(len(warmup.load()))")
     env = {**os.environ, "PYTHONPATH": str(site)}
     r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                        cwd=tmp_path, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
-    module, cases, names = r.stdout.strip().splitlines()
+    module, cases, names, manifest = r.stdout.strip().splitlines()
+    assert int(manifest) > 40, "the wheel lacks sphframe/compile_manifest.json"
     assert Path(module).is_relative_to(site) and Path(cases).is_relative_to(site)
     assert set(names.split()) == {p.stem for p in (ROOT / "cases").glob("*.toml")}
     r = subprocess.run([sys.executable, "-m", "sphframe.cli", "check", "dam_break", "--dx",
