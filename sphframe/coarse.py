@@ -27,6 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .reductions import longest_row
+
 
 @njit(cache=True)
 def _group_keys(pos, mask, cell, keys):
@@ -97,14 +99,6 @@ def _envelope(indptr, indices, groups, mask, ng, first, env_ptr):
         total += a - first[a] + 1
     env_ptr[ng] = total
     return total
-
-
-@njit(cache=True)
-def _max_row(indptr):
-    m = 0
-    for r in range(indptr.shape[0] - 1):
-        m = max(m, indptr[r + 1] - indptr[r])
-    return m
 
 
 @njit(cache=True)
@@ -273,7 +267,7 @@ class CoarseSpace:
         size = _envelope(B.indptr, B.indices, self.groups, mask, ng, self.first, self.env_ptr)
         if size > self.env.shape[0]:
             self.env = np.zeros(int(size * 1.25) + 16)
-        width = _max_row(B.indptr)
+        width = longest_row(B.indptr)
         if width > self.sg.shape[0] or B.values.shape[1] > self.sv.shape[1]:
             self.sg = np.zeros(width + 16, dtype=np.int64)
             self.sv = np.zeros((width + 16, max(4, B.values.shape[1])))

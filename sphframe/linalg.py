@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .coarse import CoarseSpace, coarse_add
+from .reductions import CHUNKS, chunk_sum, longest_row, ordered_sum  # noqa: F401 (public)
 
 
 class BlockRows:
@@ -58,21 +59,6 @@ class BlockRows:
         """Make room for ``nnz`` entries (grows by 25 % head room; contents are lost)."""
         if nnz > self.capacity:
             self._alloc(int(nnz * 1.25) + 16)
-
-
-#: Row chunks of the scatter kernels below: a fixed number, so that every sum is taken in the
-#: same order whatever the thread count (results do not depend on it).
-CHUNKS = 16
-
-
-@njit(cache=True)
-def _ordered_sum(part):
-    """Chunk partial sums added in chunk order (not a parallel reduction: ``part.sum()`` in
-    a parallel function would be one, and depend on the thread count)."""
-    s = 0.0
-    for m in range(part.shape[0]):
-        s += part[m]
-    return s
 
 
 @njit(cache=True)
@@ -108,7 +94,7 @@ def _gather_chunks(lo, hi, buf, mask, x, out, part):
             out[c] = v
             s += x[c] * v
         part[m, 0] = s
-    return _ordered_sum(part[:, 0])
+    return ordered_sum(part[:, 0])
 
 
 @njit(cache=True, parallel=True)
@@ -189,7 +175,7 @@ def _dot(a, b, part):
         for i in range(m * n // CHUNKS, (m + 1) * n // CHUNKS):
             s += a[i] * b[i]
         part[m, 0] = s
-    return _ordered_sum(part[:, 0])
+    return ordered_sum(part[:, 0])
 
 
 @njit(cache=True, parallel=True)
@@ -209,7 +195,7 @@ def _step(x, r, p, q, dinv, z, alpha, part):
             rz += ri * zi
         part[m, 0] = rr
         part[m, 1] = rz
-    return _ordered_sum(part[:, 0]), _ordered_sum(part[:, 1])
+    return ordered_sum(part[:, 0]), ordered_sum(part[:, 1])
 
 
 @njit(cache=True, parallel=True)

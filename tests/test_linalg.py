@@ -195,3 +195,65 @@ def test_cg_solver_matches_a_direct_solve_and_freezes_masked_unknowns():
     assert np.all(x[:5] == 0.0)
     np.testing.assert_allclose(x[keep], np.linalg.solve(dense[np.ix_(keep, keep)], b[keep]),
                                rtol=0, atol=1e-10)
+
+
+def _square(rng, n, symmetric):
+    """A diagonally dominant square scalar BlockRows (symmetric positive definite if asked)."""
+    dense = rng.normal(0.0, 1.0, (n, n)) * (rng.uniform(size=(n, n)) < 0.08)
+    dense = dense @ dense.T if symmetric else dense
+    dense += n * 0.5 * np.eye(n)
+    A = BlockRows(n, n, 1, n * n)
+    rows, cols = np.nonzero(dense)
+    A.indptr[1:] = np.cumsum(np.bincount(rows, minlength=n))
+    A.indices[: len(rows)] = cols
+    A.values[: len(rows), 0] = dense[rows, cols]
+    return A
+
+
+def _solve_square(kind, seed):
+    from sphframe.linalg import BiCGStabSolver, CGSolver
+    rng = np.random.default_rng(seed)
+    n = 700                                   # several items per chunk on every thread
+    A = _square(rng, n, symmetric=kind == "cg")
+    mask = np.ones(n, dtype=np.int8)
+    mask[::97] = 0
+    x = np.zeros(n)
+    solver = CGSolver(n) if kind == "cg" else BiCGStabSolver(n)
+    it, res = solver.solve(A, rng.normal(size=n), x, mask, 1e-11, 400)
+    return it, res, x
+
+
+def _solve_two_level(_kind, seed):
+    from sphframe.coarse import CoarseSpace, geometric_groups
+    rng = np.random.default_rng(seed)
+    nr, nc, dim = 900, 600, 3
+    B, _ = random_block_rows(rng, nr, nc, dim, per_row=8)
+    w = rng.uniform(0.5, 2.0, nr)
+    mask = np.ones(nc, dtype=np.int8)
+    mask[::53] = 0
+    pos = rng.uniform(0.0, 10.0, (nc, 2))
+    coarse = CoarseSpace(nc)
+    coarse.build(B, w, mask, geometric_groups(pos, mask, 2.5, coarse))
+    c = _rhs(B, w, rng.normal(size=(nr, dim)), mask)
+    x = np.zeros(nc)
+    it, res = NormalSolver(nr, nc, dim).solve(B, w, c, x, mask.copy(), 1e-10, 300, coarse)
+    return it, res, x
+
+
+@pytest.mark.parametrize("kind,solve", [("cg", _solve_square), ("bicgstab", _solve_square),
+                                        ("two-level normal CG", _solve_two_level)])
+def test_every_solver_gives_the_same_bits_on_any_thread_count(kind, solve):
+    numba = pytest.importorskip("numba")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    saved = numba.get_num_threads()
+    results = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            results.append(solve(kind, 11))
+    finally:
+        numba.set_num_threads(saved)
+    (it1, res1, x1), (it2, res2, x2) = results
+    assert it1 > 1 and res1 < 1e-6, "the solve did not run"
+    assert it1 == it2 and res1 == res2 and np.array_equal(x1, x2)

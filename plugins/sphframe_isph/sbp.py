@@ -36,6 +36,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from sphframe.linalg import CHUNKS, chunk_sum, longest_row
+
 #: constraints of an interior column: column sum (2), trace-free first moment (3)
 NCOL = 5
 #: kinds of changing rows
@@ -417,14 +419,6 @@ def add_changes(rows, y, values, scratch, slot):
 
 
 @njit(cache=True)
-def _longest_row(indptr, nf):
-    n = 0
-    for i in range(nf):
-        n = max(n, indptr[i + 1] - indptr[i])
-    return n
-
-
-@njit(cache=True)
 def _column_bands(indptr, indices, kidx, row_b, nf, nk, lo, hi):
     """K columns [lo[m], hi[m]) that the changing rows of row chunk m reach (K is numbered
     in the order the rows discover it, so each chunk's band is narrow)."""
@@ -479,19 +473,6 @@ def _scatter_columns(indptr, indices, kidx, row_b, rtype, mass, pos, centre, has
                     buf[m, q, 4] += a * x0 - b * x1
 
 
-#: the solver's vector operations run over this many fixed slices of the columns, summed in
-#: order, so that its results do not depend on the thread count
-CHUNKS = 16
-
-
-@njit(cache=True)
-def _ordered(part, c):
-    s = 0.0
-    for m in range(CHUNKS):
-        s += part[m, c]
-    return s
-
-
 @njit(cache=True, inline="always")
 def _block(M, x, q, a):
     """Row a of column q's 5 x 5 block M[q] applied to x[q]."""
@@ -524,7 +505,7 @@ def _gather_columns(lo, hi, buf, gram, lam, x, out, nk, part):
             for a in range(NCOL):
                 acc += x[q, a] * out[q, a]
         part[m, 0] = acc
-    return _ordered(part, 0)
+    return chunk_sum(part, 0)
 
 
 @njit(cache=True, parallel=True)
@@ -537,7 +518,7 @@ def _precondition(pinv, r, z, nk, part):
                 z[q, a] = _block(pinv, r, q, a)
                 acc += r[q, a] * z[q, a]
         part[m, 0] = acc
-    return _ordered(part, 0)
+    return chunk_sum(part, 0)
 
 
 @njit(cache=True, parallel=True)
@@ -553,7 +534,7 @@ def _update(alpha, p, ap, pap, y, r, z, nk, part):
                 z[q, c] -= alpha * pap[q, c]
                 acc += r[q, c] * z[q, c]
         part[m, 0] = acc
-    return _ordered(part, 0)
+    return chunk_sum(part, 0)
 
 
 @njit(cache=True, parallel=True)
@@ -734,7 +715,7 @@ class SurfaceCorrection:
         rhs = self.rhs
         column_setup(self.colptr, self.colrow, self.klist, nk, mass, pos,
                      self.has_wall, self.tangent, self.cs, self.tm, rhs, self.gram, self.pinv)
-        longest = _longest_row(B.indptr, nf)
+        longest = longest_row(B.indptr)
         if longest > self.slot.shape[1]:
             self._row_scratch(longest + longest // 4)
         rows = (B.indptr, B.indices, self.kidx, self.row_b, self.rtype, mass, pos, self.centre,
