@@ -4,18 +4,26 @@ gradient-correction matrices."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 
 import numpy as np
 from numba import njit
 
-from sphframe import FLUID
+from sphframe import FLUID, Kernel
 from sphframe import operators as sph
 
 
 def lattice_shepard(kernel, dx: float) -> float:
-    """sum_j dx^dim W(|r_ij|) over a full square/cubic lattice (the interior kernel sum)."""
+    """sum_j dx^dim W(|r_ij|) over a full square/cubic lattice (the interior kernel sum);
+    computed once per kernel and spacing dx [m] (the marks ask for it every step)."""
+    return _lattice_shepard(kernel.name, kernel.dim, float(kernel.h), float(dx))
+
+
+@functools.lru_cache(maxsize=64)
+def _lattice_shepard(name: str, dim: int, h: float, dx: float) -> float:
+    kernel = Kernel(name, dim, h)
     reach = int(math.ceil(kernel.support / dx)) + 1
     offs = np.array(list(itertools.product(range(-reach, reach + 1), repeat=kernel.dim)), float)
     r = np.linalg.norm(offs * dx, axis=1)
