@@ -110,9 +110,11 @@ def scaling(args):
                          "s_per_step": per_step, "iterations_mean": it,
                          "correction_iterations_mean": sbp,
                          "ms_per_iteration": 1e3 * per_step / max(it, 1),
+                         "peak_rss_mb": r["peak_rss_mb"],
                          "cpu_steal_pct": r["cpu_steal_pct"]})
             print(f"dx {dx}: {r['particles']} particles, {1e3 * per_step:.1f} ms/step, "
                   f"{it:.0f} projection and {sbp:.0f} correction iterations, "
+                  f"peak RSS {r['peak_rss_mb']:.0f} MB, "
                   f"steal {r['cpu_steal_pct']:.0f} %", flush=True)
     n = np.array([r["particles"] for r in rows], float)
     t = np.array([r["s_per_step"] for r in rows])
@@ -128,7 +130,7 @@ def scaling(args):
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
     ax[0].loglog(n, 1e3 * t, "o-", label=f"measured, ~N^{p:.2f}")
-    ax[0].loglog(n, 1e3 * t[0] * (n / n[0]) ** 1.2, "k--", lw=0.8, label="N^1.2 (target)")
+    ax[0].loglog(n, 1e3 * t[0] * (n / n[0]) ** 1.1, "k--", lw=0.8, label="N^1.1 (target)")
     ax[0].set_xlabel("particles")
     ax[0].set_ylabel("time per step [ms]")
     ax[0].legend()
