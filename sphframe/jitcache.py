@@ -101,6 +101,11 @@ class TreeStampedLocator(_caching._CacheLocator):
         self._inner = inner
         self._digest = digest
 
+    def __getattr__(self, name):
+        # numba reads private attributes of its locator in places (``_py_file`` when it warns
+        # that a kernel cannot be cached): everything not overridden is the inner locator's
+        return getattr(self.__dict__["_inner"], name)
+
     def ensure_cache_path(self):
         self._inner.ensure_cache_path()
 

@@ -95,3 +95,39 @@ def test_the_digest_follows_content_not_time(tmp_path):
     assert d2 != d1
     (tmp_path / "a" / "n.py").write_text("")
     assert jitcache.tree_digest([tmp_path / "a"]) not in (d1, d2)
+
+
+UNCACHABLE = """
+import ctypes
+import ctypes.util
+
+from numba import njit
+
+_libm = ctypes.CDLL(ctypes.util.find_library("m"))
+_cos = _libm.cos
+_cos.restype = ctypes.c_double
+_cos.argtypes = (ctypes.c_double,)
+
+
+@njit(cache=True)
+def cos(x):
+    return _cos(x)
+"""
+
+
+def test_a_kernel_numba_cannot_cache_warns_and_runs(tmp_path):
+    # numba reads the locator's private ``_py_file`` when it warns that a kernel cannot be
+    # cached (here: a ctypes pointer, a dynamic global); the guard's locator once lacked it
+    # and the run stopped with an AttributeError (seen with NUMBA_OPT=0)
+    pkg = tmp_path / "uncachable"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        "import sphframe.jitcache\nsphframe.jitcache.guard(__path__[0])\n")
+    (pkg / "k.py").write_text(UNCACHABLE)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", "import uncachable.k as k; print(k.cos(0.0))"],
+                         env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert float(out.stdout.split()[-1]) == 1.0
+    assert "Cannot cache compiled function" in out.stderr
