@@ -61,12 +61,12 @@ class BlockRows:
             self._alloc(int(nnz * 1.25) + 16)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _chunk_bands(indptr, indices, nc, chunks, lo, hi):
     """Columns [lo[k], hi[k]) that the rows of chunk k touch (particles sorted by cell keep
     them a narrow band, so the per-chunk buffers are cleared and summed only there)."""
     nr = indptr.shape[0] - 1
-    for k in prange(chunks):
+    for k in range(chunks):
         a = nc
         b = 0
         for e in range(indptr[k * nr // chunks], indptr[(k + 1) * nr // chunks]):

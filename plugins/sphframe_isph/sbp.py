@@ -418,11 +418,11 @@ def add_changes(rows, y, values, scratch, slot):
                 t += 1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _column_bands(indptr, indices, kidx, row_b, nf, nk, lo, hi):
     """K columns [lo[m], hi[m]) that the changing rows of row chunk m reach (K is numbered
     in the order the rows discover it, so each chunk's band is narrow)."""
-    for m in prange(CHUNKS):
+    for m in range(CHUNKS):
         a = nk
         b = 0
         for i in range(m * nf // CHUNKS, (m + 1) * nf // CHUNKS):
