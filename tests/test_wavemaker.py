@@ -227,6 +227,28 @@ def test_the_water_moves_with_the_paddle_and_never_passes_it(tmp_path, scheme):
     assert gap.min() > 0.25 * 0.04     # never closer than a quarter dx to the face
 
 
+def test_fluid_in_contact_moves_at_least_with_the_face_and_only_escapees_are_counted():
+    """The piston's contact rule (piston._push_forward), on four particles, dx = 0.04 m, the
+    face advancing 1 mm (from 0.0 to 0.001 m) at 0.125 m/s: a particle that started the step
+    in contact (0.5 mm in front) but whose update moved it only 0.2 mm is held: it moves as
+    far as the face (not counted as a wall correction); one that started out of contact
+    (10 mm) keeps its own move; one above the paddle is left alone; one that started
+    out of contact and ends behind the face is put back in front and counted."""
+    from sphframe_walls.piston import _push_forward
+
+    pos_n = np.array([[0.0005, 0.1], [0.010, 0.1], [0.0005, 0.9], [0.0045, 0.2]])
+    pos = pos_n + np.array([[0.0002, 0.0], [0.0002, 0.0], [0.0002, 0.0], [-0.004, 0.0]])
+    vel = np.array([[0.2, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    moved, held = _push_forward(pos, pos_n, vel, 4, 0.001, 0.0, 0.125, 0.0, 0.5, 0.002, 0.004)
+    assert (moved, held) == (1, 1)
+    assert pos[0, 0] == pytest.approx(0.0015)          # its old gap kept: 0.5 mm
+    assert vel[0, 0] == 0.2                             # faster than the face: unchanged
+    assert pos[1, 0] == pytest.approx(0.0102)           # out of contact: its own move
+    assert pos[2, 0] == pytest.approx(0.0007)           # above the paddle (y1 = 0.5 m)
+    assert pos[3, 0] == pytest.approx(0.001 + 0.002)    # put back 'gap' in front, counted
+    assert vel[3, 0] == 0.125
+
+
 def test_a_fluid_moving_rigidly_with_its_walls_keeps_its_velocity(tmp_path):
     """The default projection's constraint takes the walls' velocities (B^T M v = column
     sums . U_wall): give the still tank's fluid and every wall one velocity U, and the

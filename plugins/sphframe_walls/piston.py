@@ -34,15 +34,23 @@ def _place(pos, vel, own, rel_x, face, speed):
 
 
 @njit(cache=True, parallel=True)
-def _push_forward(pos, vel, n_fluid, face, speed, y0, y1, gap, contact):
-    """Fluid behind the face (within the paddle's height) is put ``gap`` in front of it and
-    moves at least with the paddle; returns how many were moved. Fluid in contact, closer
-    than ``contact`` to the face and slower than it, takes the paddle's speed and is not
-    counted: a free-surface particle (P = 0) beside the face is not held by the pressure,
-    and the paddle would otherwise run it over (the flume's corrections were all such)."""
+def _push_forward(pos, pos_n, vel, n_fluid, face, face_n, speed, y0, y1, gap, contact):
+    """The paddle face is impermeable. Fluid that started the step in contact with it
+    (in front of the face and closer than ``contact``) moves at least as far as the face did:
+    the position update (XSPH's averaged velocity, which sees only fluid neighbours) may not
+    carry it into the paddle. Fluid in contact
+    after the step and slower than the paddle takes its speed: a free-surface particle (P = 0)
+    beside the face is not held by the pressure. Fluid still found behind the face (within
+    the paddle's height) is put ``gap`` in front of it, moves at least with the paddle, and
+    is counted. Returns (how many were put back, how many moves were raised)."""
     moved = 0
+    held = 0
+    step = face - face_n
     for i in prange(n_fluid):
         if y0 <= pos[i, 1] <= y1:
+            if face_n <= pos_n[i, 0] < face_n + contact and pos[i, 0] - pos_n[i, 0] < step:
+                pos[i, 0] = pos_n[i, 0] + step
+                held += 1
             if pos[i, 0] < face:
                 pos[i, 0] = face + gap
                 if vel[i, 0] < speed:
@@ -50,7 +58,7 @@ def _push_forward(pos, vel, n_fluid, face, speed, y0, y1, gap, contact):
                 moved += 1
             elif pos[i, 0] < face + contact and vel[i, 0] < speed:
                 vel[i, 0] = speed
-    return moved
+    return moved, held
 
 
 @njit(cache=True, parallel=True)
@@ -126,9 +134,11 @@ class Piston(Boundary):
                            "fill the kernel support", int, ge=1),
         "film_fluid_neighbours": Param(0, "as the tank's: fluid particles with fewer fluid "
                                           "neighbours give the paddle no pressure", int, ge=0),
-        "safeguard": Param(True, "put back fluid particles found behind the paddle face "
-                                 "(counted in summary.json), and give those within 0.1 dx "
-                                 "of it at least its speed", bool),
+        "safeguard": Param(True, "fluid within 0.1 dx of the paddle face moves at least "
+                                 "with it (its position and its speed: the face is "
+                                 "impermeable; summary.json counts the raised moves as "
+                                 "contact_holds), and fluid still found behind the face is "
+                                 "put back (counted as wall_corrections)", bool),
     }
 
     def __init__(self, *, params, ctx, name):
@@ -154,6 +164,7 @@ class Piston(Boundary):
         self.signal = self._signal(params, src, key)
         self.x_rest = float(params["x_m"])
         self.corrections = 0
+        self.contact_holds = 0
         self._t = 0.0
         self._state = (0.0, 0.0, 0.0)
 
@@ -223,6 +234,7 @@ class Piston(Boundary):
         self._map = StaticMap(self.own, len(self.own) * 32)
         self._g_eff = np.zeros(2)
         self.place(particles, self.ctx.t_s)
+        self._face_n = self.face_m
 
     def place(self, particles, t):
         """Put the paddle where the signal has it at time t [s]."""
@@ -237,6 +249,7 @@ class Piston(Boundary):
         return self.x_rest + self._state[0]
 
     def move(self, particles, t, dt):
+        self._face_n = self.face_m
         self.place(particles, t + dt)
 
     def max_speed(self):
@@ -260,10 +273,12 @@ class Piston(Boundary):
     def enforce(self, particles):
         if not self.p["safeguard"]:
             return 0
-        moved = _push_forward(particles.position, particles.velocity, self.n_fluid,
-                              self.face_m, self._state[1], self.y0, self.y0 + self.height,
-                              0.05 * self.ctx.dx_m, 0.1 * self.ctx.dx_m)
+        moved, held = _push_forward(particles.position, particles.position_n,
+                                    particles.velocity, self.n_fluid, self.face_m, self._face_n,
+                                    self._state[1], self.y0, self.y0 + self.height,
+                                    0.05 * self.ctx.dx_m, 0.1 * self.ctx.dx_m)
         self.corrections += int(moved)
+        self.contact_holds += int(held)
         return int(moved)
 
     def outside(self, particles):
@@ -286,14 +301,17 @@ class Piston(Boundary):
 
     def diagnostics(self):
         return {"wall_corrections": self.corrections,
+                "contact_holds": self.contact_holds,
                 "stroke_m": float(self.signal.stroke_m),
                 "max_speed_m_s": float(self.signal.max_speed)}
 
     def state_dict(self):
         # the particles are saved with the others; the signal's state follows from the time
-        return {"corrections": self.corrections, "t_s": self._t}
+        return {"corrections": self.corrections, "contact_holds": self.contact_holds,
+                "t_s": self._t}
 
     def load_state_dict(self, state):
         self.corrections = int(state["corrections"])
+        self.contact_holds = int(state.get("contact_holds", 0))
         self._t = float(state["t_s"])
         self._state = self.signal.state(self._t)
