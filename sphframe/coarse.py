@@ -16,7 +16,10 @@ unknowns each), no fill outside the envelope. A group that no fixed pressure hol
 droplet whose members' gradients cancel to round-off, or a pivot that vanishes) is dropped
 from the coarse space; the preconditioner stays symmetric positive definite, as CG needs.
 
-Everything here is serial, so results do not depend on the thread count. Arrays are
+The set-up's two passes over B (the envelope and the assembly) run in parallel over fixed row
+chunks, each into its own buffer, and the chunks are added in chunk order; the factorisation
+and the correction applied in each iteration are serial. Either way the results do not depend
+on the thread count. Arrays are
 preallocated by :class:`CoarseSpace` and grow (rarely) when a step needs more.
 """
 
@@ -25,9 +28,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from .reductions import longest_row
+from .reductions import CHUNKS, longest_row
 
 
 @njit(cache=True)
@@ -76,23 +79,39 @@ def _number_groups(keys, cell_group, groups):
     return ng
 
 
-@njit(cache=True)
-def _envelope(indptr, indices, groups, mask, ng, first, env_ptr):
+@njit(cache=True, parallel=True)
+def _envelope(indptr, indices, groups, mask, ng, first, env_ptr, fbuf, glo, ghi):
     """first[a]: the lowest group coupled with group a through a row of B (a itself at
-    most); env_ptr: row a of the envelope starts at env_ptr[a]. Returns the envelope size."""
+    most); env_ptr: row a of the envelope starts at env_ptr[a]; [glo[m], ghi[m]]: the groups
+    that the rows of row chunk m touch (glo > ghi where none). ``fbuf`` (chunks, ng): each
+    chunk's own ``first``, taken together by a minimum (exact in any order). Returns the
+    envelope size."""
     nr = indptr.shape[0] - 1
-    for a in range(ng):
-        first[a] = a
-    for r in range(nr):
-        gmin = ng
-        for e in range(indptr[r], indptr[r + 1]):
-            c = indices[e]
-            if mask[c] != 0 and groups[c] >= 0:
-                gmin = min(gmin, groups[c])
-        for e in range(indptr[r], indptr[r + 1]):
-            c = indices[e]
-            if mask[c] != 0 and groups[c] >= 0 and gmin < first[groups[c]]:
-                first[groups[c]] = gmin
+    chunks = fbuf.shape[0]
+    for m in prange(chunks):
+        for a in range(ng):
+            fbuf[m, a] = a
+        lo = ng
+        hi = -1
+        for r in range(m * nr // chunks, (m + 1) * nr // chunks):
+            gmin = ng
+            for e in range(indptr[r], indptr[r + 1]):
+                c = indices[e]
+                if mask[c] != 0 and groups[c] >= 0:
+                    gmin = min(gmin, groups[c])
+                    hi = max(hi, groups[c])
+            lo = min(lo, gmin)
+            for e in range(indptr[r], indptr[r + 1]):
+                c = indices[e]
+                if mask[c] != 0 and groups[c] >= 0 and gmin < fbuf[m, groups[c]]:
+                    fbuf[m, groups[c]] = gmin
+        glo[m] = lo
+        ghi[m] = hi
+    for a in prange(ng):
+        f = a
+        for m in range(chunks):
+            f = min(f, fbuf[m, a])
+        first[a] = f
     total = 0
     for a in range(ng):
         env_ptr[a] = total
@@ -102,48 +121,84 @@ def _envelope(indptr, indices, groups, mask, ng, first, env_ptr):
 
 
 @njit(cache=True)
+def _chunk_spans(env_ptr, glo, ghi, off):
+    """off[m]: where row chunk m's share of the envelope starts in the work buffer (its span
+    is the envelope rows glo[m]..ghi[m]); returns the buffer size."""
+    total = 0
+    for m in range(glo.shape[0]):
+        off[m] = total
+        if ghi[m] >= glo[m]:
+            total += env_ptr[ghi[m] + 1] - env_ptr[glo[m]]
+    off[glo.shape[0]] = total
+    return total
+
+
+@njit(cache=True, parallel=True)
 def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env, sg, sv,
-              scale):
+              scale, glo, ghi, off, cbuf, sbuf):
     """env = the lower envelope of (B P)^T W (B P), row by row (row a: columns first[a]..a);
     scale[a] = the sum of diag(B^T W B) over group a's members (what its diagonal would be if
-    its members did not cancel)."""
+    its members did not cancel). Each row chunk m adds its rows into its own span of
+    ``cbuf`` (from ``off[m]``) and row of ``sbuf``, with its own scratch ``sg[m]``,
+    ``sv[m]``; the chunks are then added in chunk order, so the result does not depend on
+    the thread count."""
     nr = indptr.shape[0] - 1
     nk = values.shape[1]
-    for e in range(env.shape[0]):
-        env[e] = 0.0
-    for a in range(scale.shape[0]):
-        scale[a] = 0.0
-    for r in range(nr):
-        m = 0
-        for e in range(indptr[r], indptr[r + 1]):
-            c = indices[e]
-            if mask[c] == 0 or groups[c] < 0:
-                continue
-            g = groups[c]
-            j = 0
-            while j < m and sg[j] != g:
-                j += 1
-            if j == m:
-                sg[m] = g
-                for k in range(nk):
-                    sv[m, k] = 0.0
-                m += 1
-            q = 0.0
-            for k in range(nk):
-                sv[j, k] += values[e, k]
-                q += values[e, k] * values[e, k]
-            scale[g] += weight[r] * q
-        w = weight[r]
-        for i in range(m):
-            a = sg[i]
-            base = env_ptr[a] - first[a]
-            for j in range(m):
-                b = sg[j]
-                if b <= a:
-                    s = 0.0
+    chunks = glo.shape[0]
+    ng = scale.shape[0]
+    for m in prange(chunks):
+        for a in range(ng):
+            sbuf[m, a] = 0.0
+        if ghi[m] < glo[m]:
+            continue
+        e0 = env_ptr[glo[m]]
+        base0 = off[m] - e0
+        for e in range(off[m], off[m + 1]):
+            cbuf[e] = 0.0
+        for r in range(m * nr // chunks, (m + 1) * nr // chunks):
+            n = 0
+            for e in range(indptr[r], indptr[r + 1]):
+                c = indices[e]
+                if mask[c] == 0 or groups[c] < 0:
+                    continue
+                g = groups[c]
+                j = 0
+                while j < n and sg[m, j] != g:
+                    j += 1
+                if j == n:
+                    sg[m, n] = g
                     for k in range(nk):
-                        s += sv[i, k] * sv[j, k]
-                    env[base + b] += w * s
+                        sv[m, n, k] = 0.0
+                    n += 1
+                q = 0.0
+                for k in range(nk):
+                    sv[m, j, k] += values[e, k]
+                    q += values[e, k] * values[e, k]
+                sbuf[m, g] += weight[r] * q
+            w = weight[r]
+            for i in range(n):
+                a = sg[m, i]
+                base = base0 + env_ptr[a] - first[a]
+                for j in range(n):
+                    b = sg[m, j]
+                    if b <= a:
+                        s = 0.0
+                        for k in range(nk):
+                            s += sv[m, i, k] * sv[m, j, k]
+                        cbuf[base + b] += w * s
+    for a in prange(ng):
+        t = 0.0
+        for m in range(chunks):
+            t += sbuf[m, a]
+        scale[a] = t
+        e0, e1 = env_ptr[a], env_ptr[a + 1]
+        for e in range(e0, e1):
+            env[e] = 0.0
+        for m in range(chunks):
+            if glo[m] <= a and a <= ghi[m]:
+                shift = off[m] - env_ptr[glo[m]]
+                for e in range(e0, e1):
+                    env[e] += cbuf[shift + e]
 
 
 @njit(cache=True)
@@ -256,22 +311,40 @@ class CoarseSpace:
         self.y = np.zeros(nc)
         self.scale = np.zeros(nc)
         self.env = np.zeros(16)
-        self.sg = np.zeros(64, dtype=np.int64)
-        self.sv = np.zeros((64, 4))
+        self.sg = np.zeros((CHUNKS, 64), dtype=np.int64)
+        self.sv = np.zeros((CHUNKS, 64, 4))
+        self._chunk_rows(16)
+        self.glo = np.zeros(CHUNKS, dtype=np.int64)
+        self.ghi = np.zeros(CHUNKS, dtype=np.int64)
+        self.off = np.zeros(CHUNKS + 1, dtype=np.int64)
+        self.cbuf = np.zeros(16)
         self.ng = 0
+
+    def _chunk_rows(self, ng):
+        # each row chunk's own first group and diagonal scale per group (groups, not unknowns:
+        # ~16 times fewer)
+        self.fbuf = np.zeros((CHUNKS, ng), dtype=np.int64)
+        self.sbuf = np.zeros((CHUNKS, ng))
 
     def build(self, B, weight, mask, ng: int) -> None:
         """Assemble and factorise ``P^T B^T W B P`` for the groups in ``self.groups`` (``ng``
         of them) over the unmasked columns of B (a :class:`sphframe.linalg.BlockRows`)."""
         self.ng = ng
-        size = _envelope(B.indptr, B.indices, self.groups, mask, ng, self.first, self.env_ptr)
+        if ng > self.fbuf.shape[1]:
+            self._chunk_rows(int(ng * 1.25) + 16)
+        size = _envelope(B.indptr, B.indices, self.groups, mask, ng, self.first, self.env_ptr,
+                         self.fbuf, self.glo, self.ghi)
         if size > self.env.shape[0]:
             self.env = np.zeros(int(size * 1.25) + 16)
+        spans = _chunk_spans(self.env_ptr, self.glo, self.ghi, self.off)
+        if spans > self.cbuf.shape[0]:
+            self.cbuf = np.zeros(int(spans * 1.25) + 16)
         width = longest_row(B.indptr)
-        if width > self.sg.shape[0] or B.values.shape[1] > self.sv.shape[1]:
-            self.sg = np.zeros(width + 16, dtype=np.int64)
-            self.sv = np.zeros((width + 16, max(4, B.values.shape[1])))
+        if width > self.sg.shape[1] or B.values.shape[1] > self.sv.shape[2]:
+            self.sg = np.zeros((CHUNKS, width + 16), dtype=np.int64)
+            self.sv = np.zeros((CHUNKS, width + 16, max(4, B.values.shape[1])))
         _assemble(B.indptr, B.indices, B.values, weight, self.groups, mask, self.first,
-                  self.env_ptr, self.env, self.sg, self.sv, self.scale[:ng])
+                  self.env_ptr, self.env, self.sg, self.sv, self.scale[:ng], self.glo,
+                  self.ghi, self.off, self.cbuf, self.sbuf)
         _factorise(self.first, self.env_ptr, self.env, ng, self.alive, self.scale,
                    self.NULL_TOL, self.PIVOT_TOL)

@@ -150,3 +150,32 @@ def test_a_detached_droplet_with_round_off_is_dropped_not_amplified():
     g = np.unique(coarse.groups[right])
     assert len(g) == 1 and coarse.alive[g[0]] == 0
     assert res <= 1e-10 and np.all(np.isfinite(x))
+
+
+def test_the_coarse_matrix_does_not_depend_on_the_thread_count():
+    # the set-up's passes over B run over fixed row chunks, added in chunk order
+    import numba
+    import pytest
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 threads")
+    rng = np.random.default_rng(11)
+    B, _, pos = lattice_gradient(40, 30)
+    w = rng.uniform(0.5, 2.0, B.nr)
+    mask = np.ones(B.nr, dtype=np.int8)
+    mask[29::30] = 0
+    saved = numba.get_num_threads()
+    built = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            work = CoarseSpace(B.nc)
+            ng = geometric_groups(pos, mask, 4.0, work)
+            work.build(B, w, mask, ng)
+            built.append((ng, work.first[:ng].copy(), work.env_ptr[:ng + 1].copy(),
+                          work.env[:work.env_ptr[ng]].copy(), work.alive[:ng].copy()))
+    finally:
+        numba.set_num_threads(saved)
+    (ng1, f1, p1, e1, a1), (ng2, f2, p2, e2, a2) = built
+    assert ng1 == ng2 and ng1 > 16     # more groups than chunks: every chunk has rows
+    assert np.array_equal(f1, f2) and np.array_equal(p1, p2) and np.array_equal(a1, a2)
+    assert np.array_equal(e1, e2)
