@@ -7,7 +7,7 @@ column of each line is the largest particle speed [m/s] at that time.
 
     python bench/dam_break_energy.py                                   # the bundled dam break
     python bench/dam_break_energy.py --label corrected \\
-        --set steps.pressure_correction.gradient='"corrected"'
+        --set scheme.pressure_gradient='"corrected"'
 
 ``--set`` takes the same dotted keys and TOML values as ``sphframe run --set``. A run that
 aborts (a particle leaves the domain, NaN) prints the cause and the series up to that point.

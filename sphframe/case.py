@@ -248,15 +248,9 @@ def resolve(raw: dict, plugins, src: str) -> dict:
 
     ops = plugins.operators
     schemes = plugins.schemes
-    case["scheme"] = _validate_section(raw, "scheme", CORE_SCHEMA["scheme"], src, dim,
-                                       {"steps": ops.names(), "name": schemes.names()})
-    scheme = schemes.get(case["scheme"]["name"])
-    if case["scheme"]["steps"] is None:
-        case["scheme"]["steps"] = list(scheme.steps)
-    if not case["scheme"]["steps"]:
-        raise CaseError(src, "scheme.steps", "empty: list at least one step operator")
+    case["scheme"], scheme, shared = _resolve_scheme(raw, ops, schemes, src, dim)
     case["steps"] = _plugin_tables(raw, "steps", ops, src, dim, case["scheme"]["steps"], plugins,
-                                   defaults=scheme.step_params)
+                                   defaults=scheme.step_params, shared=shared)
 
     if "rheology" in raw:
         laws = plugins.rheology
@@ -290,6 +284,74 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     if not case["output"]["dir"]:
         case["output"]["dir"] = str(Path("results") / case["case"]["name"])
     return case
+
+
+def shared_params(ops, steps, src: str = "") -> dict:
+    """The scheme-level values that the steps ``steps`` read: key -> (Param, the steps that
+    declare it). Two steps that share a key must declare it alike."""
+    out: dict = {}
+    for name in steps:
+        for key, p in getattr(ops.get(name), "shared_params", {}).items():
+            if key in CORE_SCHEMA["scheme"]:
+                raise CaseError(src, f"scheme.{key}", f"step '{name}' declares a shared "
+                                f"value named like the scheme's own key '{key}'")
+            if key in out and out[key][0] != p:
+                raise CaseError(src, f"scheme.{key}", f"steps '{out[key][1][0]}' and '{name}' "
+                                "declare this shared value differently")
+            out.setdefault(key, (p, []))[1].append(name)
+    return out
+
+
+def _resolve_scheme(raw, ops, schemes, src, dim):
+    """The ``[scheme]`` table: its name and steps, then the values shared by its steps (the
+    named scheme's ``shared`` between the steps' declarations and the case file)."""
+    table = raw.get("scheme")
+    if table is not None and not isinstance(table, dict):
+        raise CaseError(src, "scheme", f"value {table!r} has the wrong type: expected a table")
+    table = dict(table or {})
+    head = {k: table[k] for k in CORE_SCHEMA["scheme"] if k in table}
+    resolved = _validate_section({"scheme": head}, "scheme", CORE_SCHEMA["scheme"], src, dim,
+                                 {"steps": ops.names(), "name": schemes.names()})
+    scheme = schemes.get(resolved["name"])
+    if resolved["steps"] is None:
+        resolved["steps"] = list(scheme.steps)
+    if not resolved["steps"]:
+        raise CaseError(src, "scheme.steps", "empty: list at least one step operator")
+    shared = shared_params(ops, resolved["steps"], src)
+    spec = {**CORE_SCHEMA["scheme"], **{k: v[0] for k, v in shared.items()}}
+    layered = {**{k: v for k, v in scheme.shared.items() if k in shared}, **table}
+    resolved = {**_validate_section({"scheme": layered}, "scheme", spec, src, dim,
+                                    {"steps": ops.names(), "name": schemes.names()}),
+                "steps": resolved["steps"]}
+    return resolved, scheme, shared
+
+
+def scheme_values(plugins, name: str) -> dict:
+    """Every value the scheme ``name`` runs with, resolved as for a case file that sets
+    nothing but ``scheme.name`` (plugin default <- scheme): ``{"steps": [(step, {key:
+    (value, plugin default)})], "shared": {key: (value, plugin default, [steps])},
+    "boundaries": {type: {key: (value, plugin default)}}}`` for the boundary types the scheme
+    sets values of. A key whose value is :data:`REQUIRED` has no default."""
+    ops = plugins.operators
+    scheme = plugins.schemes.get(name)
+    src = f"scheme '{name}'"
+
+    def layered(spec, values, where):
+        resolved = validate(values, spec, src, where, None)
+        return {k: (resolved[k], p.default) for k, p in spec.items()}
+
+    shared = shared_params(ops, scheme.steps, src)
+    spec = {k: v[0] for k, v in shared.items()}
+    values = layered(spec, {k: v for k, v in scheme.shared.items() if k in spec}, "scheme")
+    out = {"shared": {k: (*values[k], shared[k][1]) for k in spec}, "steps": [],
+           "boundaries": {}}
+    for step in scheme.steps:
+        out["steps"].append((step, layered(ops.get(step).params,
+                                           scheme.step_params.get(step, {}), f"steps.{step}")))
+    for btype, table in scheme.boundary_params.items():
+        out["boundaries"][btype] = layered(plugins.boundaries.get(btype).params, table,
+                                           f"boundaries.<{btype}>")
+    return out
 
 
 def _known(registry, plugins) -> str:
@@ -468,13 +530,14 @@ def table_type(tables, name: str) -> str:
 
 
 def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None, defaults=None,
-                   typed=False):
+                   typed=False, shared=None):
     """Validate ``[section.<name>]`` tables against the registered classes' ``params``;
     ``defaults`` (type -> table, from the scheme) lie between the plugin's and the case's.
 
     With ``typed`` (boundaries, writers) a table names its registered type with ``type``
     (default: the table's name), so one case may hold several of one type; the resolved table
-    keeps ``type``."""
+    keeps ``type``. ``shared`` (from :func:`shared_params`): keys that belong in ``[scheme]``,
+    refused here with a message saying so."""
     tables = raw.get(section)
     if tables is None:
         tables = {}
@@ -498,6 +561,15 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None
             raise CaseError(src, f"{section}.{name}", f"parameters for '{name}', which is not "
                             f"used: it is not listed in {listed} "
                             f"({', '.join(allowed_names) or 'empty'})")
+        moved = getattr(registry.get(kind), "moved_params", {})
+        for key in (tables[name] if isinstance(tables[name], dict) else ()):
+            if key in moved:
+                raise CaseError(src, f"{section}.{name}.{key}", f"this key is now "
+                                f"{moved[key]}: set it there")
+            if key in (shared or {}):
+                raise CaseError(src, f"{section}.{name}.{key}", "a value the scheme's steps "
+                                f"share ({', '.join(shared[key][1])}): set it once as "
+                                f"scheme.{key}")
     out = {}
     for name in names:
         kind = table_type(tables, name) if typed else name
@@ -538,7 +610,7 @@ def _toml_str(v: str) -> str:
     return '"' + "".join(out) + '"'
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -554,9 +626,9 @@ def _toml_value(v) -> str:
     if isinstance(v, Path):
         return _toml_str(str(v))
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        items = [f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None]
+        items = [f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None]
         return "{ " + ", ".join(items) + " }" if items else "{}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
@@ -576,7 +648,7 @@ def to_toml(case: dict) -> str:
         if header:
             lines.append(f"[{header}]")
             for k, v in scalars.items():
-                lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+                lines.append(f"{_toml_key(k)} = {toml_value(v)}")
             lines.append("")
         for k, v in subs.items():
             emit(f"{header}.{_toml_key(k)}" if header else _toml_key(k), v)

@@ -1,4 +1,4 @@
-"""The command line: ``sphframe run | check | sweep | cases | plugins | paraview | plot``.
+"""The command line: ``sphframe run | check | sweep | cases | schemes | plugins | paraview | plot``.
 
 Exit codes (also in docs/user-guide.md):
 
@@ -203,6 +203,72 @@ def cmd_plugins(args) -> int:
     return 0
 
 
+def cmd_schemes(args) -> int:
+    from .plugins import Plugins
+    pl = Plugins()
+    if args.name:
+        return _scheme_detail(pl, args.name)
+    reg = pl.schemes
+    width = max((len(n) for n in reg.names()), default=4)
+    for e in reg.entries():
+        print(f"{e.name:<{width}}  {e.doc}".rstrip())
+    print("(`sphframe schemes NAME` shows every step of one scheme with every value)")
+    return 0
+
+
+def _scheme_detail(pl, name: str) -> int:
+    """Every step of the scheme ``name``, in order, with every resolved value; a value the
+    scheme sets is marked with the plugin default it replaces."""
+    import inspect
+    import textwrap
+
+    from .case import scheme_values, toml_value
+    from .params import REQUIRED, suggest
+    if name not in pl.schemes:
+        raise CaseError("sphframe schemes", None, f"no scheme is registered as {name!r}"
+                        f"{suggest(name, pl.schemes.names())}; known: "
+                        f"{', '.join(pl.schemes.names())}")
+    entry = next(e for e in pl.schemes.entries() if e.name == name)
+    values = scheme_values(pl, name)
+
+    def rows(table, indent="    "):
+        width = max((len(k) for k in table), default=0)
+        for key, (value, default, *_) in table.items():
+            text = ("(required)" if value is REQUIRED else "(none: set by the case)"
+                    if value is None else toml_value(value))
+            note = ("" if value == default or default is REQUIRED
+                    else f"   # this scheme's; the plugin default is {toml_value(default)}")
+            print(f"{indent}{key:<{width}} = {text}{note}")
+
+    print(f"{name}: {entry.doc}")
+    print(f"  from plugin '{entry.plugin}'; a case runs it with scheme.name = {name!r}"
+          + (" (or naming no scheme)" if name == "default" else ""))
+    if values["shared"]:
+        print("\n[scheme]  values that several steps read, set once here:")
+        rows({k: v[:2] for k, v in values["shared"].items()})
+        for key, (_, _, steps) in values["shared"].items():
+            print(f"    ({key}: read by {', '.join(steps)})")
+    print("\none time step, in order:")
+    for n, (step, table) in enumerate(values["steps"], 1):
+        doc = (inspect.getdoc(pl.operators.get(step)) or "").split("\n\n")[0]
+        print(textwrap.fill(" ".join(doc.split()), width=96,
+                            initial_indent=f"\n{n}. [steps.{step}]  ", subsequent_indent="   "))
+        if table:
+            rows(table)
+        else:
+            print("    (no parameters)")
+    if values["boundaries"]:
+        for btype, table in values["boundaries"].items():
+            print(f"\n[boundaries.<name>] of type '{btype}', as this scheme sets them:")
+            rows({k: v for k, v in table.items() if v[0] is not REQUIRED})
+    others = [b for b in pl.boundaries.names() if b not in values["boundaries"]]
+    if others:
+        print(f"\nboundaries of type {', '.join(others)}: their own defaults")
+    print("\n(what each key means: `sphframe plugins NAME` for a step or boundary; a case "
+          "file's table sets any of them)")
+    return 0
+
+
 def _plugin_detail(pl, name: str) -> int:
     """Everything registered under ``name``: its description and declared parameters (the
     declarations that validate the case file)."""
@@ -226,16 +292,27 @@ def _plugin_detail(pl, name: str) -> int:
             continue
         if kind == "schemes":
             print(f"  {e.doc}\n  steps: {', '.join(e.obj.steps)}")
+            if e.obj.shared:
+                print("  [scheme] values: "
+                      + ", ".join(f"{k} = {v!r}" for k, v in e.obj.shared.items()))
             for step, table in e.obj.step_params.items():
                 print(f"  [steps.{step}] defaults: "
                       + ", ".join(f"{k} = {v!r}" for k, v in table.items()))
             for btype, table in e.obj.boundary_params.items():
                 print(f"  [boundaries.<name>] of type '{btype}' defaults: "
                       + ", ".join(f"{k} = {v!r}" for k, v in table.items()))
+            print(f"  (every step with every value: `sphframe schemes {name}`)")
             continue
         for line in (doc or e.doc).splitlines():
             print(f"  {line}".rstrip())
         params = getattr(e.obj, "params", {}) or {}
+        shared = getattr(e.obj, "shared_params", {}) or {}
+        if shared:
+            print("  values shared with other steps ([scheme], set once for all of them):")
+            width = max(len(k) for k in shared)
+            for key, p in shared.items():
+                print(f"    {key:<{width}}  default {p.default!r}; {p.describe()}")
+                print(f"    {'':<{width}}  {p.doc}")
         if not params:
             print("  parameters: none")
             continue
@@ -366,6 +443,10 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("name", nargs="?", help="a registered name (a step, law, boundary, writer, "
                                             "scheme or case)")
     pp.set_defaults(func=cmd_plugins)
+    sc = sub.add_parser("schemes", help="list the schemes; with NAME, every step of one "
+                        "scheme, in order, with every value it runs with")
+    sc.add_argument("name", nargs="?", help="a registered scheme (default, paper, ...)")
+    sc.set_defaults(func=cmd_schemes)
     pv = sub.add_parser("paraview", help="write RUN/paraview_scene.py, a ParaView script "
                         "that opens the run styled (fluid by pressure, walls grey, gauges "
                         "marked)")

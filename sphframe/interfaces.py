@@ -26,7 +26,8 @@ class Context:
     ``rheology`` the selected :class:`RheologyLaw` (or None); ``boundaries`` the
     :class:`BoundarySet`; ``case`` the resolved case dict; ``source`` the case file's name;
     ``t_s`` the simulated time at the start of the current step [s] (kept by the scheduler);
-    ``period_m`` the period along each axis [m] (0: not periodic, see ``[periodic]``).
+    ``period_m`` the period along each axis [m] (0: not periodic, see ``[periodic]``);
+    ``steps`` the names of the steps one time step runs, in order (``scheme.steps``).
     """
 
     dim: int
@@ -43,35 +44,42 @@ class Context:
     extras: dict = field(default_factory=dict)
     t_s: float = 0.0
     period_m: Any = None
+    steps: tuple = ()
 
 
 @dataclass(frozen=True)
 class Scheme:
-    """A named time-integration scheme: the step operators one time step runs, in order, and
-    the parameter defaults it needs (layered between the plugins' own defaults and the case
-    file: plugin default <- scheme <- case file <- command line).
+    """A named time-integration scheme, declared in one place: the step operators one time
+    step runs, in order, and every parameter value in which it differs from the plugins' own
+    defaults (layered: plugin default <- scheme <- case file <- command line).
 
-    ``steps`` are step-operator names; ``step_params`` maps a step name to its
-    ``[steps.<name>]`` defaults; ``boundary_params`` maps a boundary type (the ``type`` of a
-    ``[boundaries.<name>]`` table) to defaults for every table of that type, for schemes that
-    need a particular boundary condition (e.g. a pressure map).
+    ``steps`` are step-operator names. ``shared`` holds the values that several steps read
+    (each step names them in its ``shared_params``): the case file sets them once, as keys of
+    its ``[scheme]`` table, and every step that declares one gets the same value.
+    ``step_params`` maps a step name to its ``[steps.<name>]`` values; ``boundary_params``
+    maps a boundary type (the ``type`` of a ``[boundaries.<name>]`` table) to values for every
+    table of that type, for schemes that need a particular boundary condition (a pressure
+    map). ``sphframe schemes NAME`` prints the result: every step with every resolved value.
     """
 
     steps: tuple
     step_params: dict = field(default_factory=dict)
     boundary_params: dict = field(default_factory=dict)
     description: str = ""
+    shared: dict = field(default_factory=dict)
 
     def variant(self, description: str, step_params: dict | None = None,
-                boundary_params: dict | None = None) -> "Scheme":
-        """The same steps with some parameter defaults changed: each given step's (or
-        boundary's) table is merged key by key over this scheme's, so a variant names only
-        what it changes."""
+                boundary_params: dict | None = None, shared: dict | None = None,
+                steps: tuple | None = None) -> "Scheme":
+        """This scheme with some values changed: each given step's (or boundary's) table is
+        merged key by key over this scheme's, and ``shared`` likewise, so a variant names only
+        what it changes; ``steps`` replaces the step list."""
         def merged(base, change):
             return {**base, **{k: {**base.get(k, {}), **v} for k, v in (change or {}).items()}}
-        return Scheme(steps=self.steps, step_params=merged(self.step_params, step_params),
+        return Scheme(steps=self.steps if steps is None else tuple(steps),
+                      step_params=merged(self.step_params, step_params),
                       boundary_params=merged(self.boundary_params, boundary_params),
-                      description=description)
+                      description=description, shared={**self.shared, **(shared or {})})
 
 
 class Stateful:
@@ -107,6 +115,13 @@ class Operator(Stateful):
     writes: ClassVar[tuple[str, ...]] = ()
     declares: ClassVar[dict[str, Any]] = {}
     params: ClassVar[dict[str, Param]] = {}
+    #: the scheme-level values this step reads, shared with other steps (keys of the case's
+    #: ``[scheme]`` table, see :class:`Scheme`): two steps that share a value name the same
+    #: :class:`Param` object here; the resolved values are in ``self.p`` beside ``params``'
+    shared_params: ClassVar[dict[str, Param]] = {}
+    #: keys this step's table had in an earlier version -> where the value is set now (a
+    #: dotted case key), so that an old case file is refused with the new key named
+    moved_params: ClassVar[dict[str, str]] = {}
     #: names of the numbers :meth:`report` gives (solver iterations, residual ...): they are
     #: columns ``<step>.<key>`` of run.log, and their mean and maximum go to summary.json
     report_keys: ClassVar[tuple[str, ...]] = ()

@@ -103,7 +103,8 @@ class Simulation:
                            rho0_kg_m3=fl["rho0_kg_m3"],
                            gravity_m_s2=np.asarray(case["physics"]["gravity_m_s2"], float),
                            case=case, source=source, plugins=plugins,
-                           period_m=np.asarray(periods(case)))
+                           period_m=np.asarray(periods(case)),
+                           steps=tuple(case["scheme"]["steps"]))
         if "rheology" in case:
             law_name = case["rheology"]["law"]
             law = plugins.rheology.get(law_name)
@@ -303,7 +304,9 @@ class Simulation:
                     raise CaseError(self.source, "scheme.steps",
                                     f"step '{name}' reads field '{f}' before any step writes it{hint}")
             available |= set(cls.writes)
-            op = self._load(f"step '{name}'", cls, params=self.case["steps"][name], ctx=self.ctx)
+            params = {**self.case["steps"][name],
+                      **{k: self.case["scheme"][k] for k in cls.shared_params}}
+            op = self._load(f"step '{name}'", cls, params=params, ctx=self.ctx)
             op.name = name
             op.moves = "position" in cls.writes  # its pair geometry must then be recomputed
             op.changes_density = "density" in cls.writes  # quantities derived from it too

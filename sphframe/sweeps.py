@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .case import _toml_value, parse_value
+from .case import toml_value, parse_value
 from .errors import CaseError
 from .fileio import atomic_path, write_json
 from .folderlock import FolderLock
@@ -88,7 +88,7 @@ def _leaf(key: str) -> str:
 
 def _text(value) -> str:
     try:
-        return _toml_value(value)
+        return toml_value(value)
     except TypeError:
         return repr(value)
 

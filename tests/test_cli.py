@@ -110,7 +110,7 @@ def test_defaults_are_filled_in():
     assert case["run"]["max_steps"] == 0
     assert case["particles"]["reorder_every"] == 25
     assert case["steps"]["shifting"]["A"] == 2.0               # the plugin's own default
-    assert case["steps"]["pressure_correction"]["gradient"] == "projection"  # the scheme's
+    assert case["scheme"]["pressure_gradient"] == "projection"    # a value two steps share
     assert case["boundaries"]["tank"]["wall_pressure"] == "static"          # the scheme's
     assert case["boundaries"]["tank"]["origin_m"] == [0.0, 0.0]
     assert case["scheme"]["name"] == "default"

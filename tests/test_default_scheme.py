@@ -32,7 +32,8 @@ def test_a_case_without_scheme_gets_the_default():
     assert "[scheme]" not in text and "[steps." not in text
     case = sphframe.prepare(str(ROOT / "cases" / "dam_break.toml")).case
     default = Plugins().schemes.get("default")
-    assert case["scheme"] == {"name": "default", "steps": list(default.steps)}
+    assert case["scheme"] == {"name": "default", "steps": list(default.steps),
+                              "pressure_gradient": "projection", "max_correction_gain": 3.0}
     assert case["boundaries"]["tank"]["wall_pressure"] == "static"
 
 
@@ -52,9 +53,11 @@ def test_unknown_scheme_is_a_clear_error():
 
 def test_a_scheme_variant_changes_only_the_keys_it_names():
     base = sphframe.Scheme(steps=("a", "b"), step_params={"a": {"x": 1, "y": 2}},
-                           boundary_params={"tank": {"wall": "static"}})
+                           boundary_params={"tank": {"wall": "static"}},
+                           shared={"gain": 3.0, "form": "p"})
     v = base.variant("changed", step_params={"a": {"y": 3}, "b": {"z": 4}},
-                     boundary_params={"tank": {"film": 5}})
+                     boundary_params={"tank": {"film": 5}}, shared={"form": "q"})
+    assert v.shared == {"gain": 3.0, "form": "q"} and base.shared["form"] == "p"
     assert v.steps == ("a", "b") and v.description == "changed"
     assert v.step_params == {"a": {"x": 1, "y": 3}, "b": {"z": 4}}
     assert v.boundary_params == {"tank": {"wall": "static", "film": 5}}
@@ -63,9 +66,9 @@ def test_a_scheme_variant_changes_only_the_keys_it_names():
 
 
 def test_case_file_overrides_the_scheme_defaults():
-    case = sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "symmetric",
+    case = sphframe.prepare("still_tank", {"scheme.pressure_gradient": "corrected",
                                            "scheme.name": "paper"}).case
-    assert case["steps"]["pressure_correction"]["gradient"] == "symmetric"
+    assert case["scheme"]["pressure_gradient"] == "corrected"   # the paper's is 'symmetric'
     case = sphframe.prepare("still_tank", {"boundaries.tank.wall_pressure": "static",
                                            "scheme.name": "paper"}).case
     assert case["boundaries"]["tank"]["wall_pressure"] == "static"

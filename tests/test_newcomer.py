@@ -169,7 +169,7 @@ def test_plugins_name_shows_what_each_scheme_sets_beside_the_default(capsys):
                               if line.strip().startswith(f"{key} ") and "default" in line)
                     assert f"{s.name} = {value!r}" in lines[at + 1], (name, key, lines[at + 1])
     rc, text = _cli(capsys, "plugins", "tank")
-    assert "schemes set: default = 'static'" in text and "default = 5" in text
+    assert "default 'static'" in text and "schemes set: paper = 'solved'" in text
 
 
 def test_a_notebook_extra_installs_jupyter_and_the_docs_say_so():

@@ -36,7 +36,7 @@ def _prepared(tmp_path, **over):
 def _pressure_acceleration(sim, p, gradient):
     from sphframe_isph.steps import PressureCorrection
 
-    step = PressureCorrection(params={"gradient": gradient, "max_correction_gain": 3.0},
+    step = PressureCorrection(params={"pressure_gradient": gradient, "max_correction_gain": 3.0},
                               ctx=sim.ctx)
     step.setup(p)
     dt = 1.0e-3

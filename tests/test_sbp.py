@@ -136,14 +136,14 @@ def test_default_correction_removes_most_of_the_defect(corrections, name, left):
 
 
 def test_sbp_needs_the_projection_gradient_in_the_correction():
-    with pytest.raises(CaseError, match=r"pressure_correction.gradient.*'projection'"):
-        sphframe.prepare("still_tank", {"steps.pressure_correction.gradient": "corrected"})
+    with pytest.raises(CaseError, match=r"scheme.pressure_gradient.*needs 'projection'"):
+        sphframe.prepare("still_tank", {"scheme.pressure_gradient": "corrected"})
 
 
 def test_projection_gradient_needs_the_projection_step():
     with pytest.raises(CaseError, match=r"needs the pressure_projection step"):
         sphframe.prepare("still_tank", {"scheme.name": "paper",
-                                        "steps.pressure_correction.gradient": "projection"})
+                                        "scheme.pressure_gradient": "projection"})
 
 
 def test_the_correction_is_reported(tmp_path):

@@ -138,8 +138,8 @@ def test_projection_needs_static_walls():
 
 def test_projection_needs_the_corrected_gradient():
     case = projection_case()
-    case["steps"] = {"pressure_correction": {"gradient": "symmetric"}}
-    with pytest.raises(sphframe.CaseError, match="pressure_correction.gradient"):
+    case.setdefault("scheme", {})["pressure_gradient"] = "symmetric"
+    with pytest.raises(sphframe.CaseError, match="scheme.pressure_gradient.*'symmetric'"):
         sphframe.prepare(case, SMALL_TANK)
 
 

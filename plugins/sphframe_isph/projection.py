@@ -40,6 +40,7 @@ from sphframe.coarse import CoarseSpace, geometric_groups
 from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
 from .sbp import NCOL, SurfaceCorrection
+from .shared import MAX_CORRECTION_GAIN, PRESSURE_GRADIENT
 from .surface import correction_matrices, free_surface_marks
 
 
@@ -404,9 +405,7 @@ class PressureProjection(Operator):
         "min_neighbours": Param(6, "a fluid particle with fewer neighbours (a splash droplet) "
                                    "is treated as free surface: P = 0, it moves ballistically",
                                 int, ge=0),
-        "max_correction_gain": Param(3.0, "as pressure_correction's (the two must agree)",
-                                     gt=1.0),
-        "smoothing": Param(0.01, "weight beta of the penalty beta m/(rho h)^2 |(I - S) P|^2 on "
+        "smoothing": Param(0.1, "weight beta of the penalty beta m/(rho h)^2 |(I - S) P|^2 on "
                        "grid-scale pressure oscillations (S: linear-exact interpolation), "
                        "which the corrected gradient cannot see; zero on linear pressure, so "
                        "rest stays exact; 0 = the plain projection (far slower to solve)",
@@ -417,11 +416,12 @@ class PressureProjection(Operator):
                              "sum K (P_i - P_j - grad P . r) = D(v**)/dt with the corrected "
                              "divergence (right at a free surface, not energy-stable): "
                              "docs/method.md", str, choices=("orthogonal", "ppe")),
-        "surface_correction": Param(False, "change the gradient rows next to the free surface "
+        "surface_correction": Param(True, "change the gradient rows next to the free surface "
                                     "by the least amount that makes its divergence exact for "
                                     "uniform and linear velocities there (summation by parts; "
-                                    "2-D only, ignored in 3-D; orthogonal formulation; pressure_correction then "
-                                    "needs gradient = 'projection'): docs/method.md", bool),
+                                    "2-D only, ignored in 3-D; orthogonal formulation; it needs "
+                                    "scheme.pressure_gradient = 'projection'): docs/method.md",
+                                    bool),
         "surface_band_tolerance": Param(1e-3, "a column whose sum exceeds this times the "
                                         "interior first moment / dx starts the corrected band",
                                         gt=0.0),
@@ -448,6 +448,8 @@ class PressureProjection(Operator):
                                      "preconditioner's coarse space (sphframe.coarse); "
                                      "0 = Jacobi alone", ge=0.0),
     }
+    shared_params = {"pressure_gradient": PRESSURE_GRADIENT,
+                     "max_correction_gain": MAX_CORRECTION_GAIN}
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("pressure", "free_surface", "pressure_acceleration")
     declares = {"free_surface": 1, "pressure_acceleration": "dim"}
@@ -455,26 +457,24 @@ class PressureProjection(Operator):
 
     def __init__(self, *, params, ctx):
         super().__init__(params=params, ctx=ctx)
-        # the projection is orthogonal only for the gradient that pressure_correction applies
-        pc = ctx.case.get("steps", {}).get("pressure_correction")
         # 3-D: the plain projection (docs/method.md)
         self.sbp = (params["surface_correction"] and params["formulation"] == "orthogonal"
                     and ctx.dim == 2)
+        # the projection is orthogonal only for the gradient that the velocity update applies
         need = (("corrected",) if params["formulation"] == "ppe"
                 else ("projection",) if self.sbp else ("corrected", "projection"))
-        self.fill_acceleration = pc is not None and pc.get("gradient") == "projection"
-        if pc is None or pc.get("gradient") not in need:
-            raise CaseError(ctx.source, "steps.pressure_correction.gradient",
-                            f"value {None if pc is None else pc.get('gradient')!r}: the "
-                            "pressure_projection step needs pressure_correction with gradient "
+        gradient = params["pressure_gradient"]
+        self.fill_acceleration = gradient == "projection"
+        if gradient not in need:
+            raise CaseError(ctx.source, "scheme.pressure_gradient",
+                            f"value {gradient!r}: the pressure_projection step needs "
                             + " or ".join(repr(n) for n in need)
                             + (" (its surface_correction changes the gradient)" if self.sbp
                                else ""))
-        if pc.get("max_correction_gain") != params["max_correction_gain"]:
-            raise CaseError(ctx.source, "steps.pressure_projection.max_correction_gain",
-                            f"value {params['max_correction_gain']}: must equal "
-                            f"steps.pressure_correction.max_correction_gain "
-                            f"({pc.get('max_correction_gain')})")
+        if "pressure_correction" not in ctx.steps:
+            raise CaseError(ctx.source, "scheme.steps",
+                            "the pressure_projection step needs a pressure_correction step "
+                            "after it, to apply the pressure it solves for")
         if self.sbp and ctx.period_m is not None and np.any(ctx.period_m > 0):
             # its column moments use absolute positions, which jump at a seam
             raise CaseError(ctx.source, "steps.pressure_projection.surface_correction",

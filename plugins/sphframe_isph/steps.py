@@ -15,6 +15,7 @@ from numba import njit, prange
 from sphframe import FLUID, REQUIRED, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
+from .shared import MAX_CORRECTION_GAIN, PRESSURE_GRADIENT
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
 from .viscous_implicit import BackwardEulerViscosity
 
@@ -167,7 +168,7 @@ class Viscosity(Operator):
             self.forcing = np.zeros((p.n_fluid, d))
             self._no_gravity = np.zeros(d)
             self._no_pressure = np.zeros((p.n_fluid, d))   # read when no lag is predicted
-            steps = list(self.ctx.case["scheme"]["steps"])
+            steps = self.ctx.steps
             predict = self.p["implicit_predictor"] == "forces"
             # the accelerations still to come in this time step, which the viscous stress
             # must balance in it: a body force that runs later, the pressure (as last step's)
@@ -275,7 +276,7 @@ class MoveIntermediate(Operator):
     pi omega dt / 2 a period and theta = 1/2 not at all (the wave cases'; docs/method.md).
     """
 
-    params = {"velocity": Param("intermediate", "velocity of the prediction: 'intermediate' "
+    params = {"velocity": Param("previous", "velocity of the prediction: 'intermediate' "
                                 "(v**, the paper) or 'previous' (v^n)", str,
                                 choices=("intermediate", "previous")),
               "fraction": Param(1.0, "theta in r* = r^n + theta dt v: 1 the paper's; 1/2 with "
@@ -380,10 +381,8 @@ class PressureExplicit(Operator):
                            "Eq. 7) or 'consistent' (Eq. 7 made exact for linear pressure also "
                            "at the free surface, see docs/method.md)", str,
                            choices=("shao_lo", "consistent")),
-        "max_correction_gain": Param(3.0, "with laplacian = 'consistent': particles whose "
-                                     "gradient-correction matrix amplifies more than this use "
-                                     "the uncorrected gradient", gt=1.0),
     }
+    shared_params = {"max_correction_gain": MAX_CORRECTION_GAIN}   # laplacian = 'consistent'
     reads = ("position", "density", "mass", "pressure")
     writes = ("pressure", "free_surface")
     declares = {"free_surface": 1}
@@ -439,42 +438,34 @@ def _scale_by_inverse(v, rho, i0, i1):
 
 
 class PressureCorrection(Operator):
-    """Eqs. 18-19: v^{n+1} = v** - dt (1/rho grad P)_i.
-
-    ``gradient = "symmetric"`` (the paper) uses Eq. 5, which conserves momentum pair by pair;
-    ``"corrected"`` uses the Bonet & Lok corrected difference gradient
+    """Eqs. 18-19: v^{n+1} = v** - dt (1/rho grad P)_i, with the scheme's pressure gradient
+    (``scheme.pressure_gradient``): ``"symmetric"`` (the paper) uses Eq. 5, which conserves
+    momentum pair by pair; ``"corrected"`` the Bonet & Lok corrected difference gradient
     L_i sum_j (m_j/rho_j)(P_j - P_i) grad_i W_ij, exact for a linear pressure at every particle
-    (free surface and walls included) but not pairwise antisymmetric.
+    (free surface and walls included) but not pairwise antisymmetric; ``"projection"`` applies
+    the acceleration pressure_projection solved for.
     """
 
-    params = {
-        "gradient": Param("symmetric", "pressure-gradient form: 'symmetric' (the paper, "
-                          "Eq. 5), 'corrected' (exact for linear pressure; docs/method.md) or "
-                          "'projection' (the gradient pressure_projection solved with, which "
-                          "keeps the projection orthogonal; needs that step)", str,
-                          choices=("symmetric", "corrected", "projection")),
-        "max_correction_gain": Param(3.0, "with gradient = 'corrected': particles whose "
-                                     "correction matrix amplifies more than this (splashes, "
-                                     "jet tips) use the uncorrected difference gradient",
-                                     gt=1.0),
-    }
+    shared_params = {"pressure_gradient": PRESSURE_GRADIENT,
+                     "max_correction_gain": MAX_CORRECTION_GAIN}
+    moved_params = {"gradient": "scheme.pressure_gradient"}
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("velocity",)
 
     def setup(self, p):
         self.acc = np.zeros((p.n, p.dim))
-        if self.p["gradient"] == "projection" and "pressure_acceleration" not in p:
-            raise CaseError(self.ctx.source, "steps.pressure_correction.gradient",
+        if self.p["pressure_gradient"] == "projection" and "pressure_acceleration" not in p:
+            raise CaseError(self.ctx.source, "scheme.pressure_gradient",
                             "value 'projection': needs the pressure_projection step in "
                             "scheme.steps")
 
     def __call__(self, p, nbrs, dt):
         a, b = _fluid(p)
-        if self.p["gradient"] == "projection":
+        if self.p["pressure_gradient"] == "projection":
             sph.axpy(p.velocity, -dt, p["pressure_acceleration"], a, b)
             return p
         pairs = nbrs.pairs(p.position)
-        if self.p["gradient"] == "corrected":
+        if self.p["pressure_gradient"] == "corrected":
             corr = correction_matrices(p, nbrs, self.p["max_correction_gain"])
             sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, corr, a, b, 0, p.n,
                                    self.acc)
@@ -491,7 +482,7 @@ class XSPH(Operator):
     ``velocity_epsilon`` > 0 first smooths the velocity itself the same way."""
 
     params = {"epsilon": Param(0.5, "XSPH factor (0 = off)", ge=0.0, le=1.0),
-              "velocity_epsilon": Param(0.0, "the same smoothing applied to the velocity "
+              "velocity_epsilon": Param(0.01, "the same smoothing applied to the velocity "
                                         "itself, before the XSPH velocity is formed: damps "
                                         "the grid-scale velocities a projection cannot see "
                                         "(particles pairing next to a moving free surface); "
@@ -594,7 +585,7 @@ class Shifting(Operator):
         "u_min_m_s": Param(0.0, "velocity floor in D, so a fluid at rest is still regularised",
                            ge=0.0),
         "max_shift_over_dx": Param(0.1, "largest shift per step, over dx", gt=0.0),
-        "near_surface": Param("full", "particles next to the free surface: 'full' shifting, "
+        "near_surface": Param("tangential", "particles next to the free surface: 'full' shifting, "
                               "or 'tangential' (the part towards the surface removed)", str,
                               choices=("full", "tangential")),
     }

@@ -227,7 +227,7 @@ class Tank(Boundary):
         "layers": Param(3, "particle layers in the wall: 1 wall layer + (layers - 1) dummies; "
                            "they must fill the kernel support", int, ge=1),
         "closed_top": Param(False, "put a lid on the tank", bool),
-        "wall_pressure": Param("solved", "'solved': the pressure equation is solved on the wall "
+        "wall_pressure": Param("static", "'solved': the pressure equation is solved on the wall "
                                "layer and dummies follow their nearest wall particle (the "
                                "paper, Koshizuka et al. 1998); 'extrapolated': every wall and "
                                "dummy particle takes the fluid pressure extrapolated with the "
@@ -242,7 +242,7 @@ class Tank(Boundary):
                                      "amplifies more than this (the tip of a thin jet along a "
                                      "wall) extrapolate with the uncorrected gradient; a 3-D "
                                      "corner particle has a gain of about 7", gt=1.0),
-        "film_fluid_neighbours": Param(0, "with wall_pressure = 'static': a fluid particle with "
+        "film_fluid_neighbours": Param(5, "with wall_pressure = 'static': a fluid particle with "
                                        "fewer fluid neighbours than this (a film or a droplet "
                                        "beside a wall) gives the walls neither its pressure nor "
                                        "its hydrostatic extrapolation, which would hold it up "
