@@ -15,6 +15,8 @@ import sphframe
 from sphframe import api, cli
 from sphframe.plugins import Plugins
 
+from helpers_plugins import registering
+
 QUICK = dict(dx=0.05, tf=0.02, output__progress=False, output__interval_s=0.005)
 
 
@@ -204,16 +206,10 @@ class BrokenWriter(sphframe.Writer):
             raise IndexError("frame buffer")
 
 
-class BrokenWriterPlugin:
-    @sphframe.hookimpl
-    def sphframe_register_writers(self, registry):
-        registry.add("broken", BrokenWriter)
-
-
 def test_an_exception_in_a_writer_names_it_and_writes_the_summary(tmp_path):
     with pytest.raises(sphframe.PluginFailed) as info:
-        sphframe.run("dam_break", plugins=[BrokenWriterPlugin()], out=str(tmp_path / "r"),
-                     output__writers=["broken"], **QUICK)
+        sphframe.run("dam_break", plugins=[registering("writers", "broken", BrokenWriter)],
+                     out=str(tmp_path / "r"), output__writers=["broken"], **QUICK)
     assert "writer 'broken'" in str(info.value) and "IndexError: frame buffer" in str(info.value)
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["status"] == "failed" and "writer 'broken'" in summary["cause"]

@@ -40,17 +40,23 @@ def _rhs(B, w, y, mask):
     return c
 
 
+def _weighted_system(seed, nr, nc, dim, per_row, frozen):
+    """A random B (and its dense copy), weights in [0.5, 2], a right-hand side y of shape
+    (nr, dim) and a column mask with ``frozen`` columns set to 0: (rng, B, dense, w, y, mask)."""
+    rng = np.random.default_rng(seed)
+    B, dense = random_block_rows(rng, nr, nc, dim, per_row=per_row)
+    w = rng.uniform(0.5, 2.0, nr)
+    y = rng.normal(size=(nr, dim))
+    mask = np.ones(nc, dtype=np.int8)
+    mask[frozen] = 0
+    return rng, B, dense, w, y, mask
+
+
 @pytest.mark.parametrize("dim", [2, 3, 4])
 def test_normal_equations_solved_to_the_least_squares_solution(dim):
     # dim 3 and 4: a 2-D or 3-D gradient with the penalty stacked as one more component
-    rng = np.random.default_rng(2)
-    nr, nc = 60, 40
-    B, dense = random_block_rows(rng, nr, nc, dim, per_row=6)
-    w = rng.uniform(0.5, 2.0, nr)
-    t = rng.normal(size=(nr, dim))
-    mask = np.ones(nc, dtype=np.int8)
-    frozen = [3, 17]
-    mask[frozen] = 0
+    nr, nc, frozen = 60, 40, [3, 17]
+    rng, B, dense, w, t, mask = _weighted_system(2, nr, nc, dim, 6, frozen)
     c = np.zeros(nc)
     solver = NormalSolver(nr, nc, dim)
     solver.rhs(B, w, t, mask, c)
@@ -102,13 +108,8 @@ def test_iteration_cap_reports_the_residual_reached():
 
 @pytest.mark.parametrize("dim", [2, 3, 4])
 def test_right_hand_side_matches_dense(dim):
-    rng = np.random.default_rng(7)
     nr, nc = 50, 35
-    B, dense = random_block_rows(rng, nr, nc, dim, per_row=5)
-    w = rng.uniform(0.5, 2.0, nr)
-    y = rng.normal(size=(nr, dim))
-    mask = np.ones(nc, dtype=np.int8)
-    mask[[2, 9]] = 0
+    _, B, dense, w, y, mask = _weighted_system(7, nr, nc, dim, 5, [2, 9])
     out = np.full(nc, np.nan)
     NormalSolver(nr, nc, dim).rhs(B, w, y, mask, out)
     ref = dense.T @ (np.repeat(w, dim) * y.ravel())

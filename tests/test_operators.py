@@ -294,16 +294,22 @@ def test_gradient_symmetric_conserves_momentum(disordered):
     assert np.abs(total).max() < 1e-13 * pair_scale(s, c)
 
 
+def _assert_stress_divergence_conserves_momentum(s, tau, acc):
+    """sum_i m_i acc_i = 0 to round-off for the symmetric divergence of ``tau``: each pair's
+    term is bounded by m |tau|max (2 per component, 2 components) / rho_min^2."""
+    total = (s.mass[:, None] * acc).sum(axis=0)
+    c = s.mass[s.j] * np.abs(tau).max() * 2 * 2 / s.rho.min() ** 2
+    assert np.abs(acc).max() > 0
+    assert np.abs(total).max() < 1e-13 * pair_scale(s, c)
+
+
 def test_divergence_symmetric_conserves_momentum(disordered):
     s = disordered
     tau = s.rng.normal(0.0, 50.0, (s.n, 2, 2))
     tau = np.ascontiguousarray(0.5 * (tau + tau.transpose(0, 2, 1)))
     out = np.empty((s.n, 2))
     op.divergence_symmetric(s.pairs, s.mass, s.rho, tau, 0, s.n, out)
-    total = (s.mass[:, None] * out).sum(axis=0)
-    c = s.mass[s.j] * np.abs(tau).max() * 2 * 2 / s.rho.min() ** 2
-    assert np.abs(out).max() > 0
-    assert np.abs(total).max() < 1e-13 * pair_scale(s, c)
+    _assert_stress_divergence_conserves_momentum(s, tau, out)
 
 
 def test_viscous_pipeline_conserves_momentum(disordered):
@@ -319,10 +325,7 @@ def test_viscous_pipeline_conserves_momentum(disordered):
     op.strain_rate(grad, 0, n, d, gamma)
     op.viscous_stress(d, eta, 0, n, tau)
     op.divergence_symmetric(s.pairs, s.mass, s.rho, tau, 0, n, acc)
-    total = (s.mass[:, None] * acc).sum(axis=0)
-    c = s.mass[s.j] * np.abs(tau).max() * 2 * 2 / s.rho.min() ** 2
-    assert np.abs(acc).max() > 0
-    assert np.abs(total).max() < 1e-13 * pair_scale(s, c)
+    _assert_stress_divergence_conserves_momentum(s, tau, acc)
 
 
 # ------------------------------------------------------------------ XSPH

@@ -16,6 +16,8 @@ import pytest
 import sphframe
 from sphframe import CaseError, Operator, Param, PluginError, Plugins, hookimpl
 
+from helpers_plugins import refusal, registering
+
 ROOT = Path(__file__).resolve().parents[1]
 STILL = ROOT / "cases" / "still_tank_paper.toml"
 STEPS = list(Plugins().schemes.get("paper").steps)  # the paper's scheme, as registered
@@ -157,9 +159,8 @@ def test_hook_with_arguments_the_spec_lacks():
 
     mod = types.ModuleType("argplugin")
     mod.sphframe_step_end = sphframe_step_end
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[mod])
-    assert "argplugin" in str(info.value) and "step" in str(info.value)
+    msg = refusal(mod)
+    assert "argplugin" in msg and "step" in msg
 
 
 def test_unmarked_hook_function_is_refused():
@@ -167,80 +168,37 @@ def test_unmarked_hook_function_is_refused():
         def sphframe_register_operators(self, registry):
             registry.add("never", CountCalls)
 
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[Unmarked()])
-    assert "not marked @sphframe.hookimpl" in str(info.value)
+    assert "not marked @sphframe.hookimpl" in refusal(Unmarked())
 
 
 def test_same_name_twice_names_both_plugins():
-    class Duplicate:
-        @hookimpl
-        def sphframe_register_operators(self, registry):
-            registry.add("xsph", CountCalls)
-
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[Duplicate()])
-    msg = str(info.value)
+    msg = refusal(registering("operators", "xsph", CountCalls, "Duplicate"))
     assert "'xsph' registered twice" in msg
     assert "'isph'" in msg and "'Duplicate'" in msg
 
 
 def test_two_plugins_registering_one_name(tmp_path):
-    def make(name):
-        mod = types.ModuleType(name)
-
-        @hookimpl
-        def sphframe_register_writers(registry):
-            registry.add("csv", sphframe.Writer)
-
-        mod.sphframe_register_writers = sphframe_register_writers
-        return mod
-
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[make("first_csv"), make("second_csv")], entry_points=False)
-    assert "'first_csv'" in str(info.value) and "'second_csv'" in str(info.value)
+    msg = refusal(registering("writers", "csv", sphframe.Writer, "first_csv"),
+                  registering("writers", "csv", sphframe.Writer, "second_csv"),
+                  entry_points=False)
+    assert "'first_csv'" in msg and "'second_csv'" in msg
 
 
-@pytest.mark.parametrize("kind, obj, needle", [
-    ("operators", object, "subclass of sphframe.Operator"),
-    ("boundaries", CountCalls, "subclass of sphframe.Boundary"),
-    ("cases", 42, "path to a TOML case file"),
-])
-def test_registering_the_wrong_kind_of_object(kind, obj, needle):
-    class Wrong:
-        pass
-
-    def register(registry):
-        registry.add("thing", obj)
-
-    setattr(Wrong, f"sphframe_register_{kind}", staticmethod(hookimpl(register)))
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[Wrong])
-    assert needle in str(info.value) and "'Wrong'" in str(info.value)
+class BadParams(Operator):
+    params = {"x": 1.0}
 
 
-def test_bad_parameter_declaration():
-    class BadParams(Operator):
-        params = {"x": 1.0}
-
-    class Plug:
-        @hookimpl
-        def sphframe_register_operators(self, registry):
-            registry.add("bad_params", BadParams)
-
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[Plug()])
-    assert "'x' must be a sphframe.Param" in str(info.value)
-
-
-def test_name_that_is_not_a_case_key():
-    class Plug:
-        @hookimpl
-        def sphframe_register_operators(self, registry):
-            registry.add("my.step", CountCalls)
-
-    with pytest.raises(PluginError, match="not a plain key"):
-        Plugins(extra=[Plug()])
+@pytest.mark.parametrize("kind, name, obj, needle", [
+    ("operators", "thing", object, "subclass of sphframe.Operator"),
+    ("boundaries", "thing", CountCalls, "subclass of sphframe.Boundary"),
+    ("cases", "thing", 42, "path to a TOML case file"),
+    ("operators", "bad_params", BadParams, "'x' must be a sphframe.Param"),
+    ("operators", "my.step", CountCalls, "not a plain key"),
+], ids=["not_an_operator", "not_a_boundary", "not_a_case_file", "bad_parameter_declaration",
+        "name_not_a_case_key"])
+def test_registering_a_wrong_object_names_the_plugin(kind, name, obj, needle):
+    msg = refusal(registering(kind, name, obj, "Wrong"))
+    assert needle in msg and "'Wrong'" in msg
 
 
 def test_plugin_crashing_while_registering():
@@ -249,9 +207,8 @@ def test_plugin_crashing_while_registering():
         def sphframe_register_rheology(self, registry):
             raise RuntimeError("boom")
 
-    with pytest.raises(PluginError) as info:
-        Plugins(extra=[Crash()])
-    assert "Crash" in str(info.value) and "boom" in str(info.value)
+    msg = refusal(Crash())
+    assert "Crash" in msg and "boom" in msg
 
 
 def test_same_plugin_object_twice():

@@ -11,6 +11,8 @@ import pytest
 import sphframe
 from sphframe.plugins import Plugins
 
+from helpers_plugins import registering
+
 GAMMA = np.concatenate([[0.0], np.logspace(-4, 4, 161)])   # 1/s: rest, then 8 decades
 
 
@@ -105,16 +107,10 @@ class NaNLaw(sphframe.RheologyLaw):
         return 1e-3
 
 
-class NaNPlugin:
-    @sphframe.hookimpl
-    def sphframe_register_rheology(self, registry):
-        registry.add("buggy", NaNLaw)
-
-
 def test_an_invalid_viscosity_stops_the_run_naming_the_law(tmp_path):
     with pytest.raises(sphframe.RunAborted) as info:
-        sphframe.run("dam_break", plugins=[NaNPlugin()], dx=0.05, tf=0.3,
-                     out=str(tmp_path / "r"), rheology={"law": "buggy"},
+        sphframe.run("dam_break", plugins=[registering("rheology", "buggy", NaNLaw)], dx=0.05,
+                     tf=0.3, out=str(tmp_path / "r"), rheology={"law": "buggy"},
                      output__progress=False)
     assert "rheology law 'buggy' returned eta = nan" in info.value.cause
     assert "must be finite and >= 0" in info.value.cause
