@@ -7,6 +7,7 @@ import shutil
 import meshio
 import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
 
 import sphframe
 from sphframe import plot
@@ -18,18 +19,108 @@ DX = 0.05
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """A results folder from a real run: still_tank at dx = 0.05 m for 20 steps (2 frames)."""
+    """A results folder from a real run: still_tank at dx = 0.05 m for 20 steps (2 frames),
+    a run.log line every 5 steps (with the case's 100, run.log has one line, and the vmax
+    plot's line of one point draws nothing)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.delenv("SPHFRAME_DISABLE_PLUGINS", raising=False)
         out = tmp_path_factory.mktemp("plot") / "r"
         res = sphframe.run("still_tank", dx=DX, tf=0.01, out=str(out),
-                           output__interval_s=0.005, output__progress=False)
+                           output__interval_s=0.005, output__progress=False,
+                           output__log_every=5)
     assert res.summary["status"] == "completed"
     return res
 
 
 def _is_png(path):
     return path.is_file() and path.stat().st_size > 1000 and path.read_bytes()[:8] == PNG_MAGIC
+
+
+def _drawn(fig, dpi, png, ax, xy, rgb, radius=2):
+    """Share of the data points ``xy`` (data coordinates of ``ax``) at whose pixel in the PNG,
+    or within ``radius`` pixels of it, the image has the colour ``rgb`` (per point or one for
+    all, each channel within 0.08)."""
+    fig.dpi = dpi                               # the saved image's pixels
+    disp = ax.transData.transform(np.asarray(xy, float))
+    h, w = png.shape[:2]
+    assert (h, w) == (round(fig.get_figheight() * dpi), round(fig.get_figwidth() * dpi))
+    rgb = np.broadcast_to(np.asarray(rgb, float)[..., :3], (len(disp), 3))
+    hits = 0
+    for (cx, cy), c in zip(disp, rgb):
+        col, row = int(round(cx - 0.5)), int(round(h - cy - 0.5))
+        patch = png[max(row - radius, 0):row + radius + 1, max(col - radius, 0):col + radius + 1, :3]
+        hits += patch.size > 0 and np.abs(patch - c).max(axis=-1).min() < 0.08
+    return hits / len(disp)
+
+
+def _share_of_colour(png, rgb, tol=0.08):
+    return float((np.abs(png[..., :3] - np.asarray(rgb)[:3]).max(axis=-1) < tol).mean())
+
+
+def _frame(results, k):
+    f = meshio.read(results.out_dir / "frames" / f"particles_{k:05d}.vtu")
+    fluid = f.point_data["kind"] == sphframe.FLUID
+    return f.points[:, :2], fluid, np.linalg.norm(f.point_data["velocity"][:, :2], axis=1)
+
+
+def _check_snapshots(results, fig, dpi, png, frames):
+    # every particle of each panel's frame is drawn where the frame file puts it: walls grey,
+    # fluid in viridis at its speed over the largest speed of the panels shown
+    from matplotlib import colormaps
+
+    panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_label() != "<colorbar>"
+              and ax.get_title()]
+    assert len(panels) == len(frames)
+    data = [_frame(results, k) for k in frames]
+    vmax = max(v[fluid].max() for _, fluid, v in data)
+    assert vmax > 0.0
+    for ax, (xy, fluid, v) in zip(panels, data):
+        assert _drawn(fig, dpi, png, ax, xy[~fluid], (0.6, 0.6, 0.6), radius=1) > 0.95
+        colours = colormaps["viridis"](np.clip(v[fluid] / vmax, 0.0, 1.0))
+        assert _drawn(fig, dpi, png, ax, xy[fluid], colours, radius=1) > 0.95
+
+
+def _check_front(results, fig, dpi, png):
+    # the sphframe curve (C0) passes through every front position of the frames, in
+    # Martin & Moyce's units
+    (ax,) = fig.axes
+    t, x = plot.front_series(results.out_dir)
+    blk = results.case["fluid"]["blocks"][0]
+    a = blk["hi_m"][0] - blk["lo_m"][0]
+    T, Z = t * np.sqrt(2 * 9.81 / a), (x - blk["lo_m"][0]) / a
+    assert _drawn(fig, dpi, png, ax, np.c_[T, Z], to_rgb("C0")) == 1.0
+
+
+def _check_hydrostatic(results, fig, dpi, png):
+    # every fluid particle (C0) at its (pressure, depth) of the last frame file; the frame is
+    # hydrostatic with P = 0 on the surface layer, dx/2 below H (so a plot of the wrong field
+    # or the wrong frame would show elsewhere)
+    (ax,) = fig.axes
+    xy, fluid, _ = _frame(results, 2)
+    f = meshio.read(results.out_dir / "frames" / "particles_00002.vtu")
+    p = f.point_data["pressure"][fluid]
+    depth = results.case["fluid"]["blocks"][0]["hi_m"][1] - xy[fluid, 1]
+    assert np.all(np.abs(p - 1000.0 * 9.81 * (depth - DX / 2)) < 1e-3 * 1000.0 * 9.81 * 0.5)
+    assert _drawn(fig, dpi, png, ax, np.c_[p, depth], to_rgb("C0")) == 1.0
+
+
+def _check_energy(results, fig, dpi, png):
+    (ax,) = fig.axes
+    e = plot.read_summary(results.out_dir)["energy"]
+    assert _drawn(fig, dpi, png, ax, np.c_[e["t_s"], e["E_over_E0"]], to_rgb("C0")) == 1.0
+
+
+def _check_vmax(results, fig, dpi, png):
+    (ax,) = fig.axes
+    log = plot.read_log(results.out_dir)
+    y = log["vmax_m_s"] / np.sqrt(9.81 * 0.5)
+    assert ax.get_yscale() == "log" and np.all(y > 0)
+    assert _drawn(fig, dpi, png, ax, np.c_[log["t_s"], y], to_rgb("C0")) > 0.95
+
+
+CHECKS = {"snapshots": lambda r, *a: _check_snapshots(r, *a, frames=[0, 1, 2]),
+          "front": _check_front, "hydrostatic": _check_hydrostatic, "energy": _check_energy,
+          "vmax": _check_vmax}
 
 
 @pytest.mark.parametrize("args", [
@@ -40,12 +131,25 @@ def _is_png(path):
     ["energy"],
     ["vmax"],
 ])
-def test_each_plot_writes_a_png(results, tmp_path, args, capsys):
+def test_each_plot_draws_the_data_where_it_is(results, tmp_path, args, capsys, monkeypatch):
+    # the PNG itself is read back: at the pixel of every data point (from the frame files,
+    # summary.json and run.log, not from the figure) it has the colour that point is drawn in;
+    # a blank, empty, shifted or mis-scaled plot fails
+    import matplotlib.image as mpimg
+
+    saved = []
+    save = plot._save
+    monkeypatch.setattr(plot, "_save", lambda fig, output, dpi: saved.append((fig, dpi))
+                        or save(fig, output, dpi))
     out = tmp_path / "sub" / "plot.png"
     assert main(["plot", args[0], str(results.out_dir), *args[1:], "-o", str(out)]) == 0
     assert _is_png(out)
     assert not [p for p in out.parent.iterdir() if p.name != "plot.png"]   # no temp files left
     assert str(out) in capsys.readouterr().err
+    (fig, dpi), = saved
+    png = mpimg.imread(out)
+    assert _share_of_colour(png, (1.0, 1.0, 1.0)) < 0.985     # not a blank page (vmax: 0.972)
+    CHECKS[args[0]](results, fig, dpi, png)
 
 
 def test_front_with_reference_points(results, tmp_path):
