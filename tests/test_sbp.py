@@ -147,19 +147,33 @@ def test_projection_gradient_needs_the_projection_step():
 
 
 def test_the_correction_is_reported(tmp_path):
+    # The still tank's first 0.2 s (73 steps), a run.log line every step. Measured 25 December
+    # 2026 with this run (`sphframe run still_tank --tf 0.2 --set output.log_every=1`): the
+    # correction takes its cap of 15 iterations in every step (never the doubled 30 that a
+    # misleading warm start allows), and leaves 8.9 % of the defect on average, 13.1 % at
+    # most (falling to 1.0 % on average over 1-2 s). Bounds: the single cap, and the
+    # residuals with a 12 % margin; the summary must be what run.log says.
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
-                       output__progress=False, tf=0.2)
-    header = (tmp_path / "run.log").read_text().splitlines()[1].split()
+                       output__progress=False, tf=0.2, output__log_every=1)
+    lines = (tmp_path / "run.log").read_text().splitlines()
+    header = lines[1].split()
     assert header[-2:] == ["pressure_projection.sbp_iterations",
                            "pressure_projection.sbp_residual"]
+    rows = np.array([ln.split()[-2:] for ln in lines if ln and not ln.startswith("#")], float)
+    assert len(rows) == res.summary["steps"] == 73
     it = res.summary["solver"]["pressure_projection.sbp_iterations"]
-    assert 0 < it["mean"] <= it["max"] <= 30
+    resid = res.summary["solver"]["pressure_projection.sbp_residual"]
+    assert it["mean"] == pytest.approx(rows[:, 0].mean()) and it["max"] == rows[:, 0].max()
+    assert resid["max"] == pytest.approx(rows[:, 1].max(), rel=1e-3)
+    assert 0 < it["mean"] <= it["max"] <= 15
+    assert resid["mean"] < 0.10 and resid["max"] < 0.15, resid
 
 
 # The correction's column system is ill-conditioned where the surface meets a wall; unregularised
 # and restarted from zero each step, its conjugate gradients diverged there (residual 16x
 # the defect) and a mode grew at rest to 5e-4 m/s by 2 s. Regularised and warm-started, a
-# tank at rest needs 0-4 iterations a step and stays at ~1e-6 m/s.
+# tank at rest stays at ~1e-6 m/s (measured 1.13e-6 m/s at 2 s, 25 December 2026), taking
+# its cap of 15 iterations every step with a residual falling from 9 % to 1 % of the defect.
 @pytest.mark.validation  # a long run
 def test_still_tank_stays_at_rest(tmp_path):
     res = sphframe.run("still_tank", out=str(tmp_path), output__writers=[],
