@@ -87,13 +87,20 @@ def test_bingham_slump_stops_at_the_plastic_run_out(tmp_path):
     dx = s["dx_m"]
     t, x = np.array(front.series).T
     x = x + dx / 2                                   # the front edge, not the last centre
-    # stopped: the front speed over the last 0.5 s, measured 4e-4 m/s (0.03 % of sqrt(gH))
+    # Measured 25 December 2026, this test's run (the bundled case to its end, 698 steps;
+    # `python bench/bingham_slump.py` runs the same case): front speed over the last 0.5 s
+    # 4.96e-4 m/s (0.035 % of sqrt(gH)); run-out 0.2728 m against the shallow plastic
+    # solution's 0.2997 m, 9.0 % short.
+    # Stopped: "a front speed far below sqrt(gH)" (a regularised law creeps); 0.1 % allows
+    # about 3x the measured creep.
     last = t >= t[-1] - 0.5
     speed = (x[last][-1] - x[last][0]) / (t[last][-1] - t[last][0])
-    assert speed < 0.01 * math.sqrt(g * height), speed
-    # the run-out against the shallow plastic solution, measured 8 % short (the wall holds a
-    # strip tau_y/(rho g) = 1.7 cm wide at full height, which the theory has not)
+    assert speed < 1e-3 * math.sqrt(g * height), speed
+    # The run-out against the shallow plastic solution (Nye 1951; Liu & Mei 1989): short, as it
+    # must be, because the wall holds a strip tau_y/(rho g) = 1.7 cm wide at full height, which
+    # the theory has not. Short by 6-12 %: the measured 9.0 % with 3 points either way (it
+    # was 8 % before the 21 December changes); no longer 20 % around the solution.
     k = tau_y / (RHO * g)
     x_f = (3 * width * height / (2 * math.sqrt(2 * k))) ** (2 / 3)
-    assert x[-1] == pytest.approx(x_f, rel=0.20), (x[-1], x_f)
+    assert -0.12 < x[-1] / x_f - 1.0 < -0.06, (x[-1], x_f)
     assert x[-1] > 2.5 * width                      # it did collapse
