@@ -66,10 +66,19 @@ def test_start_up_matches_the_series_and_the_steady_parabola(tmp_path):
 
 
 def test_the_paper_viscous_term_misses_the_wall(tmp_path):
-    # the divergence form with walls at rest puts the no-slip on the wall-particle line, half
-    # a dx behind the surface, and more: the channel flows as if 10 % wider (+22 % at 1 s)
+    # The paper's divergence form with walls at rest puts the no-slip on the wall-particle
+    # line, half a dx behind the surface, and more (docs/validation.md, the Poiseuille table:
+    # +0.02 %, +1.54 %, +7.28 %, +14.04 % at the four times, L2 37.6 % at 1 s). Measured again
+    # 25 December 2026, this test's run (the bundled case with steps.viscosity.form =
+    # "divergence", to its 1 s): centreline 0.17864, 0.34401, 0.70802, 1.01269 of u_max, L2
+    # 0.3755 at 1 s, the docs' numbers to the last digit. The error
+    # enters at the walls: at the first time it has not reached the centreline (0.5 % allowed,
+    # measured 0.02 %); then the flow runs fast. The bands (+-1.5 points of u_max at 0.225 s,
+    # +-0.02 on L2) hold this documented defect and fail if the form changes either way.
     centre, l2, _ = _run(tmp_path, steps__viscosity={"form": "divergence"})
-    assert l2 > 0.1
+    assert centre[0.0225] == pytest.approx(TIMES[0.0225], rel=0.005), centre
+    assert centre[0.225] / TIMES[0.225] - 1.0 == pytest.approx(0.1404, abs=0.015), centre
+    assert l2 == pytest.approx(0.3755, abs=0.02), f"steady profile L2 error {l2:.4f}"
 
 
 def test_ten_times_the_explicit_limit_goes_implicit_and_stays_accurate(tmp_path):

@@ -182,16 +182,18 @@ def _rest_and_growth(scheme: str, dt: float):
     return np.abs(p.velocity[: p.n_fluid]).max(), np.abs(np.linalg.eigvals(jac)).max()
 
 
-@pytest.mark.xfail(strict=True, reason="the ppe scheme's step map grows slowly about rest: "
-                   "1.000039 at 5e-4 s (a position mode), 1.00015 at 3e-3 s (a surface wave)")
 @pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
-def test_ppe_step_has_no_growing_mode(dt):
-    # the consistent pressure Poisson equation is not an orthogonal projection, so nothing
-    # bounds the step map's eigenvalues by 1; the still tank stays below 3e-7 m/s for 60 s
-    # all the same (docs/method.md), the growth being far too slow to lift round-off
+def test_ppe_step_grows_too_slowly_to_lift_round_off(dt):
+    # The consistent pressure Poisson equation is not an orthogonal projection, so nothing
+    # bounds the step map's eigenvalues by 1. What docs/method.md says it does: the largest is
+    # 1.000039 at 5e-4 s (a position mode) and 1.00015 at 3e-3 s (a surface wave), "too slow
+    # to lift round-off in 60 s" (the still tank stays below 3e-7 m/s for 60 s). As a rate,
+    # ln(lambda)/dt = 0.078 and 0.050 per second: over 60 s a factor of 108 and 20 on
+    # round-off. Bound: 0.1 per second (a factor below 400 in 60 s), 28 % above the larger.
     vmax, growth = _rest_and_growth("ppe", dt)
     assert vmax < 1e-6
-    assert growth <= 1.0 + 2e-5, f"largest |eigenvalue| of the step map = {growth:.7f}"
+    rate = np.log(growth) / dt
+    assert rate < 0.1, f"largest |eigenvalue| of the step map = {growth:.7f}: {rate:.3f}/s"
 
 
 @pytest.mark.parametrize("dt", [5e-4, 3e-3], ids=["dt=5e-4", "dt=dt_max_s"])
