@@ -69,6 +69,14 @@ def surface_elevation(res, xs):
     return np.array([ys[np.argmax(row >= 0.5)] for row in frac])
 
 
+def _bottom_layer(res):
+    """(mean pressure [Pa], mean height [m]) of the fluid's bottom layer (y < dx) at the end."""
+    p, dx = res.particles, res.case["particles"]["dx_m"]
+    y = p.position[: p.n_fluid, 1]
+    bottom = y < dx
+    return p.pressure[: p.n_fluid][bottom].mean(), y[bottom].mean()
+
+
 # ---------------------------------------------------------------- still tank
 # The bundled `still_tank` (the default scheme: implicit orthogonal projection with its
 # summation-by-parts free-surface gradient, adaptive dt) at
@@ -81,12 +89,10 @@ def still(tmp_path_factory):
 
 def test_still_tank_bottom_pressure_is_hydrostatic(still):
     res, _ = still
-    p, dx = res.particles, res.case["particles"]["dx_m"]
-    nf = p.n_fluid
-    y = p.position[:nf, 1]
-    y_s = y[p["free_surface"][:nf] > 0.5].min()
-    bottom = y < dx
-    ratio = p.pressure[:nf][bottom].mean() / (1000.0 * G * (y_s - y[bottom].mean()))
+    p = res.particles
+    y_s = p.position[: p.n_fluid, 1][p["free_surface"][: p.n_fluid] > 0.5].min()
+    p_b, y_b = _bottom_layer(res)
+    ratio = p_b / (1000.0 * G * (y_s - y_b))
     assert abs(ratio - 1.0) < 0.02, f"bottom-layer p / (rho g (y_s - y)) = {ratio:.4f}"
 
 
@@ -116,32 +122,21 @@ def still_paper(tmp_path_factory):
 
 def test_still_tank_paper_scheme_pressure_and_walls(still_paper):
     res, rec = still_paper
-    p, dx = res.particles, res.case["particles"]["dx_m"]
-    bottom = p.position[: p.n_fluid, 1] < dx
-    ratio = p.pressure[: p.n_fluid][bottom].mean() / (1000.0 * G * 0.5)
+    ratio = _bottom_layer(res)[0] / (1000.0 * G * 0.5)
     assert abs(ratio - 1.0) < 0.03, f"bottom-layer p / (rho g H) = {ratio:.4f}"
     assert max(rec.outside) == 0
 
 
 def test_still_tank_paper_scheme_velocity_regression_guard(still_paper):
-    # Guards what the paper's scheme achieves: 6.36 % of sqrt(gH) at dx = 0.02 m, the largest
-    # from 1 s to 2 s (measured 21 December 2026, `sphframe run still_tank_paper --tf 2`); its
-    # 1 % is the strict xfail below.
+    # Guards what the paper's scheme achieves (docs/validation.md: with the symmetric pressure
+    # gradient the square lattice rearranges under the hydrostatic load): 6.36 % of sqrt(gH)
+    # at dx = 0.02 m, the largest from 1 s to 2 s (measured 21 December 2026, `sphframe run
+    # still_tank_paper --tf 2`; `python bench/scheme_numbers.py still_paper`); the bundled
+    # still_tank meets 1e-3 (above).
     res, rec = still_paper
     t = np.array(rec.t)
     late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
     assert late < 0.068, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
-
-
-@pytest.mark.xfail(strict=True, reason="known limitation of the paper's scheme: with the "
-                   "symmetric pressure gradient (Eq. 5) the square lattice rearranges under the "
-                   "hydrostatic load and max |v| reaches ~5 % of sqrt(gH), with or without the "
-                   "pressure solve (docs/validation.md); the bundled still_tank meets 1 %")
-def test_still_tank_paper_scheme_velocity_below_1_percent(still_paper):
-    res, rec = still_paper
-    t = np.array(rec.t)
-    late = np.array(rec.vmax)[t >= 1.0].max() / np.sqrt(G * 0.5)
-    assert late < 0.01, f"max |v| / sqrt(gH) after 1 s = {late:.4f}"
 
 
 # ---------------------------------------------------------------- Martin & Moyce
@@ -150,19 +145,11 @@ PAPER_MM = {"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 2.5e-4}
 
 
 # The default's summation-by-parts gradient lets the column collapse freely: 8.4 % at
-# dx = 0.02 m (17 December 2026). The plain projection's free-surface defect holds the column
-# back at first and its front then leads the experiment by 13 % (the instantaneous release
-# converges ahead of a 5.7-cm experiment whose gate took time to open: SPlisHSPlasH DFSPH
-# 13.5 % at dx = 0.005 m, docs/validation.md). The paper's scheme meets 10 % at this spacing
-# through its start-up lag.
-PROJECTION_MM = pytest.param({"scheme.name": "projection"}, id="projection",
-                             marks=pytest.mark.xfail(
-    strict=True, reason="the plain projection's front leads Martin & Moyce's experiment by "
-    "13 % at dx = 0.02 m"))
-
-
+# dx = 0.02 m (17 December 2026). The paper's scheme meets 10 % at this spacing through its
+# start-up lag. (The plain projection's front leads the experiment by 13 %: a number on
+# docs/validation.md, `python bench/scheme_numbers.py martin_moyce`, not a test.)
 @pytest.mark.parametrize("over", [pytest.param({}, id="default"),
-                                  pytest.param(PAPER_MM, id="paper"), PROJECTION_MM])
+                                  pytest.param(PAPER_MM, id="paper")])
 def test_martin_moyce_front(tmp_path, over):
     res, rec = _run("martin_moyce", tmp_path, dx=0.02, tf=0.35, **{k.replace(".", "__"): v
                                                                  for k, v in over.items()})
@@ -265,12 +252,16 @@ def test_dam_break_wall_pressure_within_buchners_band(dam_break):
 
 
 def test_dam_break_steps_at_dx_0_01(tmp_path):
-    # the adaptive step: the dam break at dx = 0.01 m to t = 1.5 s in at most 2 000 steps
-    # (SPlisHSPlasH DFSPH, CFL-limited: 1 650; the paper's scheme at 4e-4 s: 3 750)
+    # The adaptive step: the dam break at dx = 0.01 m to t = 1.5 s (SPlisHSPlasH DFSPH,
+    # CFL-limited: 1 650; the paper's scheme at 4e-4 s: 3 750). Measured 1 249 steps on
+    # 25 December 2026 (`python bench/scheme_numbers.py dam_break_steps`, this run); 1 183 to
+    # 1 296 across the changes of 18-21 December (docs/design/0005, 0006). At most 1 400:
+    # 12 % above the measured, 8 % above the most seen; a step limit that halves the step
+    # somewhere in the run fails it (2 000 did not).
     res, rec = _run("dam_break", tmp_path, dx=0.01, tf=1.5)
     assert res.summary["status"] == "completed"
     assert res.summary["t_end_s"] == pytest.approx(1.5, abs=1e-9)
-    assert res.summary["steps"] <= 2000, res.summary["steps"]
+    assert res.summary["steps"] <= 1400, res.summary["steps"]
     assert max(rec.outside) == 0 and max(rec.energy) <= 1.005
 
 
@@ -284,10 +275,10 @@ def test_dam_break_paper_scheme(tmp_path):
 # A 0.4 m x 0.4 m block released in mid-air falls freely: v = -g t everywhere and no pressure
 # (the reference is Newton). The paper's scheme does this exactly, and so does the default
 # through its summation-by-parts correction (vertical speeds spread 3.1e-4 with the shipped
-# regularisation, |P| <= 2.2 Pa). The plain projection's divergence, the adjoint of the corrected gradient, is
-# not zero for a uniform velocity next to a free surface, so it builds up +-5 kPa and the
-# block's speeds spread by 25 % after 0.1 s: the same defect holds a collapsing column back
-# (docs/validation.md). Strict xfail: it reports itself if fixed.
+# regularisation, |P| <= 2.2 Pa), and so does the ppe scheme. (The plain projection's
+# divergence, the adjoint of the corrected gradient, is not zero for a uniform velocity next to
+# a free surface, so it builds up +-5 kPa and the block's speeds spread by 25 % after 0.1 s:
+# numbers on docs/validation.md, `python bench/scheme_numbers.py free_fall`, not a test.)
 FREE_FALL = {"fluid.blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
              "boundaries.tank.size_m": [1.0, 1.2], "fluid.initial_pressure": "zero"}
 
@@ -295,10 +286,7 @@ FREE_FALL = {"fluid.blocks": [{"lo_m": [0.3, 0.5], "hi_m": [0.7, 0.9]}],
 @pytest.mark.parametrize("over", [
     pytest.param({}, id="default"),
     pytest.param({"scheme.name": "paper", "time.step": "fixed", "time.dt_s": 5e-4}, id="paper"),
-    pytest.param({"scheme.name": "ppe"}, id="ppe"),
-    pytest.param({"scheme.name": "projection"}, id="projection", marks=pytest.mark.xfail(
-        strict=True, reason="the plain projection is not consistent for a uniform velocity at "
-        "a free surface: a falling block builds up pressure"))])
+    pytest.param({"scheme.name": "ppe"}, id="ppe")])
 def test_block_in_free_fall(tmp_path, over):
     t = 0.1
     res, _ = _run("still_tank", tmp_path, tf=t, **{k.replace(".", "__"): v
@@ -317,12 +305,11 @@ def test_block_in_free_fall(tmp_path, over):
 # that of the dispersion relation w^2 = g k tanh(k d) (../shared/reference/README.md, "Linear
 # waves") within 5 %, and it must keep more than 90 % of its amplitude from one period to the
 # next (water's viscous damping takes about 1e-4 per period here). The wave flume (issue #11)
-# needs both. Measured on 15 December 2026 (docs/validation.md), each scheme at its own steps:
-# the paper's scheme (dt = 5e-4 s) -6.3 % in period and 23 % of the amplitude lost per period;
-# the plain projection (adaptive dt) +22 % and 43 % (+26 % at dx = 0.01 m: its free-surface
-# defect does not go away with resolution); the ppe scheme (consistent divergence) +0.7 % and
-# 2 %; the default, with its summation-by-parts correction (17 December), +3.0 % and 1 %. The
-# other four are strict xfails: they report themselves once fixed.
+# needs both. Measured (docs/validation.md), each scheme at its own steps: the ppe scheme
+# (consistent divergence) +0.7 % and 2 %; the default, with its summation-by-parts correction,
+# +2.5 % and none measurable (21 December). The paper's scheme and the plain projection miss
+# both; their numbers are on docs/validation.md (`python bench/standing_wave.py --schemes
+# projection paper`), not tests.
 class StandingWave:
     """Test plugin: starts mode 1 of a rectangular tank and records the fluid's centroid."""
 
@@ -376,25 +363,14 @@ def standing_wave(tmp_path_factory):
     return get
 
 
-@pytest.mark.parametrize("scheme", [
-    "default", "ppe",
-    pytest.param("projection", marks=pytest.mark.xfail(
-        strict=True, reason="the plain projection's free-surface defect slows the wave: period "
-        "+22 % at dx = 0.02 m")),
-    pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme: period -6.3 % at dx = 0.02 m"))])
+@pytest.mark.parametrize("scheme", ["default", "ppe"])
 def test_standing_wave_period_matches_linear_dispersion(standing_wave, scheme):
     wave = standing_wave(scheme)
     period, _ = wave.period_and_decay()
     assert period == pytest.approx(2.0 * np.pi / wave.omega, rel=0.05)
 
 
-@pytest.mark.parametrize("scheme", [
-    "default", "ppe",
-    pytest.param("projection", marks=pytest.mark.xfail(
-        strict=True, reason="the plain projection loses 43 % of the amplitude per period")),
-    pytest.param("paper", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's scheme loses 23 % of the amplitude per period"))])
+@pytest.mark.parametrize("scheme", ["default", "ppe"])
 def test_standing_wave_keeps_its_amplitude(standing_wave, scheme):
     _, decay = standing_wave(scheme).period_and_decay()
     assert decay > 0.9
