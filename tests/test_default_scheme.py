@@ -263,7 +263,9 @@ def test_no_whl_files_in_the_repository():
     assert "*.whl" in (ROOT / ".gitignore").read_text().split()
 
 
-
+# Two dam-break runs to 0.1 s (11 s of the fast suite's 239 s on 25 December 2026, 19 s alone
+# under load): a long run, with the validation runs.
+@pytest.mark.validation
 def test_results_do_not_depend_on_the_thread_count(tmp_path):
     # every sum of the solver is taken per fixed chunk in a fixed order and every other
     # compiled loop writes per particle, so 1 and 2 threads give the same bits
