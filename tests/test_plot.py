@@ -48,7 +48,8 @@ def _drawn(fig, dpi, png, ax, xy, rgb, radius=2):
     hits = 0
     for (cx, cy), c in zip(disp, rgb):
         col, row = int(round(cx - 0.5)), int(round(h - cy - 0.5))
-        patch = png[max(row - radius, 0):row + radius + 1, max(col - radius, 0):col + radius + 1, :3]
+        r0, c0 = max(row - radius, 0), max(col - radius, 0)
+        patch = png[r0:row + radius + 1, c0:col + radius + 1, :3]
         hits += patch.size > 0 and np.abs(patch - c).max(axis=-1).min() < 0.08
     return hits / len(disp)
 
