@@ -12,7 +12,7 @@ from . import linalg, operators  # noqa: E402
 from .api import RunResult, prepare, resume, run
 from .errors import (CaseError, PluginError, PluginFailed, RunAborted, RunInterrupted,
                      RunStoppedAtOnce, StepFailed)
-from .interfaces import (Boundary, BoundarySet, Context, Gauge, Operator, PressureMap,
+from .interfaces import (Boundary, BoundarySet, Context, Gauge, Operator,
                          RheologyLaw, Scheme, Writer)
 from .kernels import Kernel
 from .neighbours import NeighbourList
@@ -27,7 +27,7 @@ __version__ = "0.1.0"
 __all__ = [
     "run", "resume", "prepare", "RunResult", "CaseError", "PluginError", "PluginFailed",
     "RunAborted", "RunInterrupted", "RunStoppedAtOnce", "StepFailed",
-    "Boundary", "BoundarySet", "Context", "Operator", "PressureMap", "RheologyLaw", "Scheme",
+    "Boundary", "BoundarySet", "Context", "Operator", "RheologyLaw", "Scheme",
     "Writer", "Gauge",
     "Kernel", "NeighbourList", "Param", "REQUIRED", "Particles", "FLUID", "WALL", "DUMMY", "KIND_NAMES",
     "Plugins", "hookimpl", "linalg", "operators", "open_run", "Run", "sweep",

@@ -161,25 +161,15 @@ class RheologyLaw:
         raise NotImplementedError
 
 
-@dataclass
-class PressureMap:
-    """Boundary pressure as an affine map of the fluid pressure (see
-    :meth:`Boundary.pressure_map`): ``P_r = sum_k weights_k P_{cols_k}`` over the entries k with
-    ``rows_k = r``, plus ``offset`` [Pa] at ``offset_rows``. Indices are particle indices."""
-
-    rows: np.ndarray
-    cols: np.ndarray
-    weights: np.ndarray
-    offset_rows: np.ndarray
-    offset: np.ndarray
-
-
 class Boundary(Stateful):
     """A boundary: makes its particles and applies its conditions.
 
     Lifecycle: :meth:`count` (for the memory check) → :meth:`blocks` (particles to add) →
     :meth:`setup` (after the set is assembled, with the start index of each block) → per step
-    :meth:`move`, :meth:`update_pressure` (called by pressure solvers) and :meth:`enforce`.
+    :meth:`move` and :meth:`enforce`. What a scheme's steps need from a boundary beyond this
+    (a pressure, distances to the wall surface) the scheme's plugin defines, as further
+    methods that the boundary implements (the standard ISPH steps:
+    ``sphframe_isph.boundary.PressureBoundary``); the core calls none of them.
     """
 
     params: ClassVar[dict[str, Param]] = {}
@@ -226,41 +216,9 @@ class Boundary(Stateful):
         (a wavemaker's ``paddle_x`` [m]); the default is none."""
         return {}
 
-    def update_pressure(self, particles, nbrs, dt: float) -> None:
-        """Set the pressure of particles on which the pressure equation is not solved.
-
-        Called by pressure solvers after each sweep of the step ``dt`` [s], with the neighbour
-        table (its ``nbrs.pairs(particles.position)`` is the pair table the solver uses);
-        ``particles.velocity`` is then the intermediate velocity v** of the projection.
-        """
-
-    def pressure_map(self, particles, nbrs) -> PressureMap | None:
-        """This boundary's particle pressures as an affine function of the fluid pressure, for
-        pressure solvers that solve for the fluid pressure alone (``pressure_projection``):
-        ``P[rows] += weights * P[cols]`` summed per row, plus ``offset`` on ``offset_rows``.
-
-        Called once per step at the positions the solver uses; must agree with what
-        :meth:`update_pressure` sets. Return None (the default) if the pressure is not such a
-        map, and say so in :meth:`has_pressure_map`.
-        """
-        return None
-
-    def has_pressure_map(self) -> bool:
-        """Whether :meth:`pressure_map` gives a map in this configuration (checked by solvers
-        that need one before the first step, so a wrong case fails with a clear message)."""
-        return False
-
     def enforce(self, particles) -> int:
         """Last-resort no-penetration: put back fluid that crossed the boundary; return how many."""
         return 0
-
-    def wall_distance(self, particles, out) -> bool:
-        """Distances to this boundary's wall surfaces [m], for no-slip conditions that mirror
-        the fluid's velocity (Morris et al. 1997): lower ``out[i]`` for each fluid particle to
-        its distance from the nearest wall surface if that is smaller, and set ``out`` of this
-        boundary's own particles to their depth behind the surface. Return False (the
-        default) if the boundary has no such geometry."""
-        return False
 
     def outside(self, particles) -> int:
         """How many fluid particles are on the wrong side of this boundary now."""
@@ -284,22 +242,8 @@ class BoundarySet:
     def max_speed(self) -> float:
         return max((b.max_speed() for b in self.items), default=0.0)
 
-    def update_pressure(self, particles, nbrs, dt):
-        for b in self.items:
-            b.update_pressure(particles, nbrs, dt)
-
-    def pressure_maps(self, particles, nbrs) -> list:
-        """``[(boundary, PressureMap or None), ...]`` in case-file order."""
-        return [(b, b.pressure_map(particles, nbrs)) for b in self.items]
-
     def enforce(self, particles) -> int:
         return sum(b.enforce(particles) for b in self.items)
-
-    def wall_distance(self, particles, out) -> list:
-        """Fill ``out`` (see :meth:`Boundary.wall_distance`; fluid entries start at inf);
-        return the boundaries that have no wall geometry."""
-        out[: particles.n_fluid] = np.inf
-        return [b for b in self.items if not b.wall_distance(particles, out)]
 
     def outside(self, particles) -> int:
         return sum(b.outside(particles) for b in self.items)

@@ -1,4 +1,5 @@
-"""The discrete SPH operators of the scheme (paper Eqs. 3, 5-7, 9, 11, 13), compiled with numba.
+"""The generic discrete SPH operators (kernel sums, gradients, divergences: paper Eqs. 3, 5, 9,
+11, 13), compiled with numba; a scheme's own discretisations live in its plugin.
 
 Every pair operator evaluates target particles ``i`` in ``[i0, i1)`` against their neighbours
 in a pair table ``pairs = nbrs.pairs(positions)`` (see
@@ -15,8 +16,6 @@ these sizes.
 """
 
 from __future__ import annotations
-
-import math
 
 from numba import njit, prange
 
@@ -63,11 +62,15 @@ def _tensor(t, i, dim):
     return t00, t01, t02, t10, t11, t12, t20, t21, t22
 
 
-#: Public names of the two unpacking helpers, for plugins' own compiled pair loops:
+#: Public names of the unpacking helpers, for plugins' own compiled pair loops:
 #: ``r0, r1, r2 = pair_separation(rij, i, n, dim)`` (r_ij of the n-th pair of i, zeros beyond
 #: dim) and ``t00, ..., t22 = tensor_entries(t, i, dim)`` (t[i] row-major, zeros beyond dim).
 pair_separation = _sep
 tensor_entries = _tensor
+#: ``u0, u1, u2 = particle_vector(a, i, dim)`` (row i of an (n, dim) array, zeros beyond dim)
+#: and ``store_vector(out, i, dim, x, y, z)`` (its inverse: the first dim of them into row i).
+particle_vector = _vec
+store_vector = _store
 
 
 @njit(cache=True, inline="always")
@@ -179,31 +182,6 @@ def _velocity_gradient_nd(pairs, mass, rho, v, i0, i1, out):
         _store_tensor(out, i, dim, g00, g01, g02, g10, g11, g12, g20, g21, g22)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def velocity_gradient_mirrored(pairs, mass, rho, v, wall_distance, mirror_max, n_fluid, i0, i1,
-                               out):
-    """:func:`velocity_gradient` with Morris' no-slip velocities on the boundary particles
-    (index >= ``n_fluid``): ``v_j = -min(d_j / d_i, mirror_max) v_i`` from ``wall_distance``
-    d [m] (see :func:`viscous_laplacian`), so that the shear rate next to a wall is the one
-    of a velocity vanishing on the wall surface [1/s]; ``out`` (n, dim, dim)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
-    for i in prange(i0, i1):
-        for a in range(dim):
-            for b in range(dim):
-                out[i, a, b] = 0.0
-        di = max(wall_distance[i], 1e-300)
-        for n in range(count[i]):
-            j = index[i, n]
-            f = mass[j] / rho[j] * fk[i, n]
-            s = -1.0 - min(wall_distance[j] / di, mirror_max) if j >= n_fluid else 0.0
-            for a in range(dim):
-                dv = s * v[i, a] if j >= n_fluid else v[j, a] - v[i, a]
-                for b in range(dim):
-                    out[i, a, b] += f * dv * rij[i, n, b]
-
-
 def velocity_gradient(pairs, mass, rho, v, i0, i1, out):
     """``(grad v)_i[a, b] = d v_a / d x_b = sum_j (m_j/rho_j) (v_j - v_i)_a (grad_i W_ij)_b``
     (the velocity gradient of Eq. 9) [1/s]; ``out`` has shape (n, dim, dim).
@@ -290,184 +268,6 @@ def continuity_rate(pairs, mass, v, i0, i1, j0, j1, out):
             r0, r1, r2 = _sep(rij, i, n, dim)
             s += mass[j] * fk[i, n] * ((u0 - w0_) * r0 + (u1 - w1_) * r1 + (u2 - w2_) * r2)
         out[i] = s
-
-
-@njit(cache=True, inline="always")
-def _shao_lo_coefficient(mj, rho_i, rho_j, f, r0, r1, r2, eta2):
-    """K_ij = 8 m_j (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + eta^2)) of Eq. 7."""
-    d2 = r0 * r0 + r1 * r1 + r2 * r2
-    rs = rho_i + rho_j
-    return 8.0 * mj * f * d2 / (rs * rs * (d2 + eta2))
-
-
-#: Public name for plugins' own compiled loops: ``shao_lo_coefficient(m_j, rho_i, rho_j, f,
-#: r0, r1, r2, eta2)`` with f = (dW/dr)/r of the pair [1/(kg/m^3) / m^2 per unit of A].
-shao_lo_coefficient = _shao_lo_coefficient
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
-    """The Shao & Lo (2003) Laplacian (Eq. 7) split for point-iterative solvers.
-
-    With ``K_ij = 8 m_j (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + eta^2))`` (< 0),
-    writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
-    ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
-    """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
-    for i in prange(i0, i1):
-        sd = 0.0
-        so = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r0, r1, r2 = _sep(rij, i, n, dim)
-            kij = _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
-            sd += kij
-            so += kij * a[j]
-        diag[i] = sd
-        off[i] = so
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
-    """Make :func:`laplacian_split` first-order consistent: ``off_i += sum_j K_ij grad_i . r_ij``
-    with ``grad`` an estimate of grad A [units of A / m] (e.g. :func:`gradient_corrected`).
-
-    ``diag_i A_i - off_i`` then discretises Eq. 7 applied to ``A_i - A_j - grad_i . r_ij``,
-    which vanishes for a linear A also where the kernel support is truncated (free surface):
-    there Eq. 7 alone reads a linear field as curved, because ``sum_j K_ij r_ij`` no longer
-    cancels (after Schwaiger 2008; Fatehi & Manzari 2011). With a full, symmetric support the
-    added term is zero.
-    """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
-    for i in prange(i0, i1):
-        g0, g1, g2 = _vec(grad, i, dim)
-        s = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r0, r1, r2 = _sep(rij, i, n, dim)
-            kij = _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
-            s += kij * (g0 * r0 + g1 * r1 + g2 * r2)
-        off[i] += s
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
-    """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
-    for i in prange(i0, i1):
-        s = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            r0, r1, r2 = _sep(rij, i, n, dim)
-            s += _shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2,
-                                      eta2) * (a[i] - a[j])
-        out[i] = s
-
-
-@njit(cache=True, inline="always")
-def pair_viscosity(eta_i, eta_j, logarithmic):
-    """The pair's viscosity in Morris' viscous term, as twice a mean of eta_i and eta_j [Pa s]:
-    ``eta_i + eta_j`` (Morris et al. 1997), or with ``logarithmic`` twice the logarithmic
-    mean ``(eta_j - eta_i) / ln(eta_j / eta_i)``, the exact flux viscosity of a viscosity
-    varying exponentially between the two particles (0 if either is 0). The two agree to
-    second order where eta varies smoothly; the logarithmic mean keeps the sharp drop of a
-    yield-stress fluid's viscosity at a plug edge from holding the flow back (a Bingham
-    channel's plug 6 % slow with it at 20 particles across, 17 % with the arithmetic mean)."""
-    if not logarithmic:
-        return eta_i + eta_j
-    if eta_i <= 0.0 or eta_j <= 0.0:
-        return 0.0
-    q = eta_j / eta_i
-    if abs(q - 1.0) < 1e-3:   # the series: the mean within (q - 1)^2 / 12 of the arithmetic
-        return eta_i + eta_j
-    return 2.0 * eta_i * (q - 1.0) / math.log(q)
-
-
-@njit(cache=True, inline="always")
-def viscous_pair(pairs, mass, rho, eta, eta2, wall_distance, mirror_max, logarithmic, n_fluid,
-                 i, n):
-    """The n-th pair of i in Morris' viscous term (:func:`viscous_laplacian`): ``(j, c, s)``
-    with ``c = m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2))`` [1/s] (<= 0;
-    the pair adds ``c (v_i - v_j)`` to the acceleration) and, for a mirrored boundary particle
-    j (index >= n_fluid with ``mirror_max > 0``, viscosity eta_i), ``s = 1 + min(d_j/d_i,
-    mirror_max)`` (the pair adds ``c s v_i``); ``s = 0`` otherwise. Shared by the explicit
-    kernel and the implicit step's matrix, so that the two are one operator."""
-    j = pairs.index[i, n]
-    dim = pairs.rij.shape[2]
-    r0, r1, r2 = _sep(pairs.rij, i, n, dim)
-    rr = r0 * r0 + r1 * r1 + r2 * r2
-    mirrored = j >= n_fluid and mirror_max > 0.0
-    # a mirrored wall particle stands for the fluid's mirror image: its viscosity too
-    eta_ij = pair_viscosity(eta[i], eta[i] if mirrored else eta[j], logarithmic)
-    c = mass[j] * eta_ij * rr * pairs.f[i, n] / (rho[i] * rho[j] * (rr + eta2))
-    s = 0.0
-    if mirrored:
-        s = 1.0 + min(wall_distance[j] / max(wall_distance[i], 1e-300), mirror_max)
-    return j, c, s
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max, logarithmic,
-                      n_fluid, i0, i1, out):
-    """Morris et al. (1997) viscous acceleration ``(1/rho div(eta grad v))_i = sum_j m_j
-    eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) (v_i - v_j)`` [m/s^2]
-    into ``out`` (n, dim); ``eta`` [Pa s] per particle, ``eta_ij`` their
-    :func:`pair_viscosity` (``eta_i + eta_j``, or twice their logarithmic mean with
-    ``logarithmic``), ``eta2`` [m^2] the regularisation (0.01 h^2). With ``mirror_max > 0`` a
-    boundary particle j (index >= n_fluid) takes Morris' no-slip velocity
-    ``v_j = -min(d_j / d_i, mirror_max) v_i`` and the viscosity eta_i, with ``wall_distance``
-    d [m] the distance from the wall surface (into the fluid for fluid particles, behind the
-    surface for boundary ones), so that the velocity vanishes on the surface itself; with
-    ``mirror_max = 0`` boundary particles keep their own velocity and viscosity."""
-    dim = pairs.rij.shape[2]
-    for i in prange(i0, i1):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for n in range(pairs.count[i]):
-            j, c, s = viscous_pair(pairs, mass, rho, eta, eta2, wall_distance, mirror_max,
-                                   logarithmic, n_fluid, i, n)
-            if s > 0.0:
-                a0 += c * s * v[i, 0]
-                a1 += c * s * v[i, 1] if dim > 1 else 0.0
-                a2 += c * s * v[i, 2] if dim > 2 else 0.0
-            else:
-                a0 += c * (v[i, 0] - v[j, 0])
-                a1 += c * (v[i, 1] - v[j, 1]) if dim > 1 else 0.0
-                a2 += c * (v[i, 2] - v[j, 2]) if dim > 2 else 0.0
-        out[i, 0] = a0
-        if dim > 1:
-            out[i, 1] = a1
-        if dim > 2:
-            out[i, 2] = a2
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
-def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
-    """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
-    ``[j0, j1)`` only (normally the fluid) [m/s]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = v.shape[1]
-    for i in prange(i0, i1):
-        u0, u1, u2 = _vec(v, i, dim)
-        s0 = s1 = s2 = 0.0
-        for n in range(count[i]):
-            j = index[i, n]
-            if j < j0 or j >= j1:
-                continue
-            f = 2.0 * mass[j] / (rho[i] + rho[j]) * wk[i, n]
-            w0_, w1_, w2_ = _vec(v, j, dim)
-            s0 += f * (w0_ - u0)
-            s1 += f * (w1_ - u1)
-            s2 += f * (w2_ - u2)
-        _store(out, i, dim, u0 + eps * s0, u1 + eps * s1, u2 + eps * s2)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -657,33 +457,3 @@ def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, j0, j1, out):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = _tensor(corr, i, dim)
         _store(out, i, dim, c00 * s0 + c01 * s1 + c02 * s2, c10 * s0 + c11 * s1 + c12 * s2,
                c20 * s0 + c21 * s1 + c22 * s2)
-
-
-@njit(cache=True, parallel=True)
-def gradient_corrected_triplets(pairs, mass, rho, corr, i0, i1, start, rows, cols, vals):
-    """:func:`gradient_corrected` over all neighbours, divided by rho_i, as a sparse matrix:
-    ``(1/rho_i) (grad A)_i,k = sum over entries e with rows[e] = i dim + k of vals[e] A_cols[e]``
-    [1/(kg m^-3 m)]. Row block i occupies entries ``start[i - i0] .. start[i - i0 + 1]`` with
-    ``start`` the cumulative sum of 2 dim count[i] (the neighbour and the self term of each
-    pair), so the matrix of a scheme's pressure gradient can be assembled for implicit solvers.
-    """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
-    dim = rij.shape[2]
-    for i in prange(i0, i1):
-        e = start[i - i0]
-        c00, c01, c02, c10, c11, c12, c20, c21, c22 = _tensor(corr, i, dim)
-        for n in range(count[i]):
-            j = index[i, n]
-            f = mass[j] / (rho[j] * rho[i]) * fk[i, n]
-            r0, r1, r2 = _sep(rij, i, n, dim)
-            g = (c00 * r0 + c01 * r1 + c02 * r2, c10 * r0 + c11 * r1 + c12 * r2,
-                 c20 * r0 + c21 * r1 + c22 * r2)
-            for k in range(dim):
-                rows[e] = i * dim + k
-                cols[e] = j
-                vals[e] = f * g[k]
-                rows[e + 1] = i * dim + k
-                cols[e + 1] = i
-                vals[e + 1] = -f * g[k]
-                e += 2

@@ -13,6 +13,7 @@ import pytest
 
 from helpers_lattice import build_table, interior, pair_geometry, pairs, square_lattice
 from sphframe import operators as op
+from sphframe_isph import pair_kernels as pk
 from sphframe.kernels import Kernel, kernel_w
 
 DX = 0.1
@@ -191,7 +192,7 @@ def test_laplacian_of_quadratic_is_4_over_rho(which, tol, request):
     s = request.getfixturevalue(which)
     a = (s.pos ** 2).sum(axis=1)
     out = np.empty(s.n)
-    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
+    pk.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
     np.testing.assert_allclose(out[s.inner] * RHO0 / 4.0, 1.0, rtol=tol)
 
 
@@ -200,8 +201,8 @@ def test_laplacian_of_linear_field_is_zero(lattice):
     a = s.pos @ np.array([3.0, -7.0]) + 11.0
     out = np.empty(s.n)
     diag, off = np.empty(s.n), np.empty(s.n)
-    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
-    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
+    pk.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
+    pk.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
     # size of the individual terms K_ij (A_i - A_j), |A_i - A_j| <= |grad A| 2h
     scale = np.abs(diag) * np.hypot(3.0, 7.0) * 2 * H
     assert np.all(np.abs(out[s.inner]) < 1e-12 * scale[s.inner])
@@ -211,15 +212,15 @@ def test_laplacian_split_recombines_to_laplacian(disordered):
     s = disordered
     a = s.rng.normal(0.0, 1.0e4, s.n)
     out, diag, off = np.empty(s.n), np.empty(s.n), np.empty(s.n)
-    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
-    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
+    pk.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, out)
+    pk.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
     assert np.all(diag[s.count > 0] < 0.0)  # K_ij < 0: diagonally dominant sign
     scale = np.abs(diag * a) + np.abs(off)
     np.testing.assert_allclose(diag * a - off, out, rtol=0, atol=1e-12 * scale.max())
     # and diag itself is the split of A = 1
     ones = np.ones(s.n)
     d1, o1 = np.empty(s.n), np.empty(s.n)
-    op.laplacian_split(s.pairs, s.mass, s.rho, ones, ETA2, 0, s.n, d1, o1)
+    pk.laplacian_split(s.pairs, s.mass, s.rho, ones, ETA2, 0, s.n, d1, o1)
     np.testing.assert_allclose(o1, d1, rtol=1e-14)
     np.testing.assert_array_equal(d1, diag)
 
@@ -265,13 +266,13 @@ def test_operators_match_numpy_transcription(disordered):
     close(out, s.per_particle(m[j] * f * ((v[i] - v[j]) * rij).sum(axis=1)))
 
     out = np.empty(n)
-    op.laplacian(s.pairs, m, rho, a, ETA2, 0, n, out)
+    pk.laplacian(s.pairs, m, rho, a, ETA2, 0, n, out)
     k = 8 * m[j] * f * s.r ** 2 / ((rho[i] + rho[j]) ** 2 * (s.r ** 2 + ETA2))
     close(out, s.per_particle(k * (a[i] - a[j])))
 
     eps = 0.5
     out = np.empty((n, 2))
-    op.xsph_velocity(s.pairs, m, rho, v, eps, 0, n, 0, n, out)
+    pk.xsph_velocity(s.pairs, m, rho, v, eps, 0, n, 0, n, out)
     c = eps * 2 * m[j] / (rho[i] + rho[j]) * w
     close(out, v + s.per_particle(c[:, None] * (v[j] - v[i])))
 
@@ -331,7 +332,7 @@ def test_xsph_with_zero_eps_returns_v_exactly(disordered):
     s = disordered
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.0, 0, s.n, 0, s.n, out)
+    pk.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.0, 0, s.n, 0, s.n, out)
     np.testing.assert_array_equal(out, v)
 
 
@@ -339,7 +340,7 @@ def test_xsph_leaves_uniform_velocity_unchanged(disordered):
     s = disordered
     v = np.tile([0.37, -1.25], (s.n, 1))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
+    pk.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
     np.testing.assert_array_equal(out, v)
 
 
@@ -349,7 +350,7 @@ def test_xsph_conserves_momentum_of_closed_set(disordered):
     s = disordered
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
+    pk.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, s.n, 0, s.n, out)
     p0 = (s.mass[:, None] * v).sum(axis=0)
     p1 = (s.mass[:, None] * out).sum(axis=0)
     assert np.abs(out - v).max() > 1e-3  # the correction is not trivially zero
@@ -362,7 +363,7 @@ def test_xsph_ignores_neighbours_outside_j_range(disordered):
     n_fluid = s.n // 2
     v = s.rng.normal(0.0, 1.0, (s.n, 2))
     out = np.empty_like(v)
-    op.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, n_fluid, 0,
+    pk.xsph_velocity(s.pairs, s.mass, s.rho, v, 0.5, 0, n_fluid, 0,
                      n_fluid, out)
     keep = (s.i < n_fluid) & (s.j < n_fluid)
     i, j = s.i[keep], s.j[keep]
@@ -385,8 +386,8 @@ def test_operators_write_only_rows_in_range(disordered):
     assert np.all(part[:i0] == 12345.0) and np.all(part[i1:] == 12345.0)
 
     full, part = np.empty(s.n), np.full(s.n, -1.0)
-    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, full)
-    op.laplacian(s.pairs, s.mass, s.rho, a, ETA2, i0, i1, part)
+    pk.laplacian(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, full)
+    pk.laplacian(s.pairs, s.mass, s.rho, a, ETA2, i0, i1, part)
     np.testing.assert_array_equal(part[i0:i1], full[i0:i1])
     assert np.all(part[:i0] == -1.0) and np.all(part[i1:] == -1.0)
 
@@ -536,7 +537,7 @@ def test_consistent_laplacian_of_linear_field_is_zero_at_the_lattice_edge(lattic
     c = np.array([3.0, -7.0])
     a = s.pos @ c + 11.0
     diag, off = np.empty(s.n), np.empty(s.n)
-    op.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
+    pk.laplacian_split(s.pairs, s.mass, s.rho, a, ETA2, 0, s.n, diag, off)
     scale = np.abs(diag) * np.hypot(*c) * 2 * H
     edge = ~s.inner
     assert np.all(np.abs(diag * a - off)[edge].max() > 0.05 * scale[edge].max())
@@ -544,7 +545,7 @@ def test_consistent_laplacian_of_linear_field_is_zero_at_the_lattice_edge(lattic
     corr, grad = np.empty((s.n, 2, 2)), np.empty((s.n, 2))
     op.gradient_correction_matrix(s.pairs, s.mass, s.rho, 0, s.n, 0, s.n, corr)
     op.gradient_corrected(s.pairs, s.mass, s.rho, a, corr, 0, s.n, 0, s.n, grad)
-    op.laplacian_first_moment(s.pairs, s.mass, s.rho, grad, ETA2, 0, s.n, off)
+    pk.laplacian_first_moment(s.pairs, s.mass, s.rho, grad, ETA2, 0, s.n, off)
     assert np.all(np.abs(diag * a - off) < 1e-10 * scale)
     np.testing.assert_allclose(off[s.inner], off_interior[s.inner], rtol=0, atol=1e-12 * scale.max())
 

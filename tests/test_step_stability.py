@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import sphframe
+from sphframe_isph import boundary as isph_boundary
 
 pytestmark = pytest.mark.validation  # long runs: left out by -m "not validation"
 
@@ -151,7 +152,7 @@ def test_tank_pressure_map_agrees_with_update_pressure():
     sim.nbrs.build(p.position)
     rng = np.random.default_rng(3)
     p.pressure[:nf] = rng.uniform(0.0, 2000.0, nf)
-    (tank, pmap), = sim.boundaries.pressure_maps(p, sim.nbrs)
+    (tank, pmap), = isph_boundary.pressure_maps(sim.boundaries, p, sim.nbrs)
     mapped = np.zeros(p.n)
     np.add.at(mapped, pmap.rows, pmap.weights * p.pressure[pmap.cols])
     mapped[pmap.offset_rows] += pmap.offset
@@ -168,8 +169,8 @@ def test_tank_static_walls_continue_hydrostatic_pressure():
     sim.nbrs.build(p.position)
     y_s = 0.3
     p.pressure[:nf] = 1000.0 * 9.81 * (y_s - p.position[:nf, 1])
-    sim.boundaries.update_pressure(p, sim.nbrs, sim.dt)
-    (tank, pmap), = sim.boundaries.pressure_maps(p, sim.nbrs)
+    isph_boundary.update_pressure(sim.boundaries, p, sim.nbrs, sim.dt)
+    (tank, pmap), = isph_boundary.pressure_maps(sim.boundaries, p, sim.nbrs)
     reached = np.unique(pmap.rows)
     exact = 1000.0 * 9.81 * (y_s - p.position[reached, 1])
     assert np.allclose(p.pressure[reached], exact, rtol=1e-12, atol=1e-8)

@@ -12,7 +12,7 @@ import scipy.sparse as sps
 
 from test_operators import DX, H, RHO0, Set
 from helpers_lattice import square_lattice
-from sphframe import operators as op
+from sphframe_isph import pair_kernels as op
 from sphframe_isph import viscous_implicit as vi
 
 EPS2 = 0.01 * H ** 2

@@ -6,7 +6,8 @@ The pressure P minimises the kinetic energy left after the correction,
 
 where ``G_i(P) = (1/rho_i) L_i sum_j V_j (P_j - P_i) grad_i W_ij`` is the corrected gradient
 that ``pressure_correction`` then applies, ``P = 0`` on free-surface particles and the boundary
-pressures are affine maps of the fluid pressure (``Boundary.pressure_map``). Its optimality
+pressures are affine maps of the fluid pressure (``PressureBoundary.pressure_map``,
+boundary.py). Its optimality
 condition ``B^T M (v**/dt - B P - g_e) = 0`` is the discrete pressure Poisson equation with the
 divergence that is the exact adjoint of the gradient: the projection removes precisely the part
 of v** that is a discrete pressure gradient, so it can never add kinetic energy, and the step
@@ -39,6 +40,8 @@ from sphframe import operators as sph
 from sphframe.coarse import CoarseSpace, geometric_groups
 from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
+from . import boundary
+from . import pair_kernels as pk
 from .sbp import NCOL, SurfaceCorrection
 from .surface import correction_matrices, free_surface_marks
 
@@ -165,7 +168,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            k = pk.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             m0 += k * r0
             m1 += k * r1
             m2 += k * r2
@@ -176,7 +179,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            k = pk.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             f = mass[j] / rho[j] * fk[i, n]   # V_j L_i grad_i W_ij, dotted with c_i:
             cg = f * (m0 * (c00 * r0 + c01 * r1 + c02 * r2)
                       + m1 * (c10 * r0 + c11 * r1 + c12 * r2)
@@ -487,7 +490,7 @@ class PressureProjection(Operator):
 
     def setup(self, p):
         for b in self.ctx.boundaries.items:
-            if not b.has_pressure_map():
+            if not boundary.has_pressure_map(b):
                 raise CaseError(self.ctx.source, f"boundaries.{b.name}",
                                 "the pressure_projection step needs boundaries whose pressure "
                                 "is an affine map of the fluid pressure (a tank: "
@@ -531,9 +534,9 @@ class PressureProjection(Operator):
     def _boundary_map(self, p, nbrs):
         """All boundary pressure maps as one per-particle CSR map (rows: particles)."""
         maps = []
-        for boundary, pmap in self.ctx.boundaries.pressure_maps(p, nbrs):
+        for b, pmap in boundary.pressure_maps(self.ctx.boundaries, p, nbrs):
             if pmap is None:
-                raise CaseError(self.ctx.source, f"boundaries.{boundary.name}",
+                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
                                 "gives no pressure map now (pressure_projection needs one)")
             maps.append(pmap)
         self.map_ptr[:] = 0

@@ -15,6 +15,8 @@ from numba import njit, prange
 from sphframe import FLUID, REQUIRED, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
+from . import boundary
+from . import pair_kernels as pk
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
 from .viscous_implicit import BackwardEulerViscosity
 
@@ -157,7 +159,8 @@ class Viscosity(Operator):
         self.acc = np.zeros((n, d))
         self.eta2 = 0.01 * self.ctx.h_m ** 2
         if self.mirror:
-            missing = self.ctx.boundaries.wall_distance(p, p.declare("wall_distance", 1))
+            missing = boundary.wall_distances(self.ctx.boundaries, p,
+                                              p.declare("wall_distance", 1))
             if missing:
                 raise CaseError(self.ctx.source, f"boundaries.{missing[0].name}",
                                 "gives no wall distances, which steps.viscosity.wall_velocity "
@@ -180,10 +183,10 @@ class Viscosity(Operator):
         nf = p.n_fluid
         v = p.velocity if v is None else v
         if self.mirror:   # the fluid's with the no-slip on the wall surface, the walls' plain
-            self.ctx.boundaries.wall_distance(p, p["wall_distance"])
-            sph.velocity_gradient_mirrored(pairs, p.mass, p.density, v,
-                                           p["wall_distance"], self.p["mirror_max"], nf, 0,
-                                           nf, self.grad)
+            boundary.wall_distances(self.ctx.boundaries, p, p["wall_distance"])
+            pk.velocity_gradient_mirrored(pairs, p.mass, p.density, v,
+                                          p["wall_distance"], self.p["mirror_max"], nf, 0,
+                                          nf, self.grad)
             sph.velocity_gradient(pairs, p.mass, p.density, v, nf, p.n, self.grad)
         else:
             sph.velocity_gradient(pairs, p.mass, p.density, v, 0, p.n, self.grad)
@@ -229,9 +232,9 @@ class Viscosity(Operator):
             return p
         self._last = (0, 0.0)
         if self.laplacian:
-            sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
-                                  self.eta2, wd, mirror_max, log_mean, p.n_fluid, a, b,
-                                  self.acc)
+            pk.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
+                                 self.eta2, wd, mirror_max, log_mean, p.n_fluid, a, b,
+                                 self.acc)
         else:
             sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
             sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
@@ -417,17 +420,17 @@ class PressureExplicit(Operator):
             sph.gradient_correction_matrix(pairs, p.mass, p.density, 0, n, 0, p.n, self.corr)
             sph.limit_correction(self.corr, self.p["max_correction_gain"], 0, n)
         for _ in range(self.p["sweeps"]):
-            sph.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
-                                self.diag, self.off)
+            pk.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
+                               self.diag, self.off)
             if consistent:  # the gradient of the previous iterate, as Jacobi lags P_j too
                 sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, 0, n,
                                        0, p.n, self.grad)
-                sph.laplacian_first_moment(pairs, p.mass, p.density, self.grad, self.eta2, 0,
-                                           n, self.off)
+                pk.laplacian_first_moment(pairs, p.mass, p.density, self.grad, self.eta2, 0,
+                                          n, self.off)
             _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
-            self.ctx.boundaries.update_pressure(p, nbrs, dt)
+            boundary.update_pressure(self.ctx.boundaries, p, nbrs, dt)
         return p
 
 
@@ -506,11 +509,11 @@ class XSPH(Operator):
         pairs = nbrs.pairs(p.position)
         if self.p["velocity_epsilon"] > 0.0:
             smooth = p["velocity_xsph"]  # as scratch: it is overwritten just below
-            sph.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["velocity_epsilon"],
-                              a, b, a, b, smooth)
+            pk.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["velocity_epsilon"],
+                             a, b, a, b, smooth)
             p.velocity[a:b] = smooth[a:b]
-        sph.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["epsilon"], a, b, a, b,
-                          p["velocity_xsph"])
+        pk.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["epsilon"], a, b, a, b,
+                         p["velocity_xsph"])
         return p
 
 

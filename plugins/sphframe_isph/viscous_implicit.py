@@ -1,5 +1,5 @@
 """Backward-Euler viscous step, with Morris et al. (1997)'s pairwise viscous Laplacian
-L_eta v = (1/rho) div(eta grad v) (:func:`sphframe.operators.viscous_laplacian`) and eta lagged
+L_eta v = (1/rho) div(eta grad v) (:func:`sphframe_isph.pair_kernels.viscous_laplacian`) and eta lagged
 at v^n (one Picard linearisation a step).
 
 The step is taken on the velocity the time step is predicted to reach without viscosity,
@@ -27,7 +27,9 @@ import numpy as np
 from numba import njit, prange
 
 from sphframe.linalg import BlockRows, CGSolver
-from sphframe.operators import FASTMATH, viscous_pair
+from sphframe.operators import FASTMATH
+
+from .pair_kernels import viscous_pair
 
 
 @njit(cache=True, parallel=True)
@@ -54,7 +56,7 @@ def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max
     boundary terms) (boundary velocities from ``v``, all particles).
 
     c_ij = -dt m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) >= 0, from
-    :func:`sphframe.operators.viscous_pair` as the explicit kernel's:
+    :func:`sphframe_isph.pair_kernels.viscous_pair` as the explicit kernel's:
     a fluid neighbour gives -c_ij off the diagonal and c_ij on it; a boundary particle with
     its own velocity (mirror_max = 0) gives c_ij on the diagonal and c_ij v_j on the right;
     a mirrored one (velocity -min(d_j/d_i, mirror_max) v_i, viscosity eta_i) gives c_ij s on

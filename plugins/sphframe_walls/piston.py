@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit, prange
 
 from sphframe import DUMMY, WALL, Boundary, CaseError, Param
+from sphframe_isph.boundary import PressureBoundary
 
 from .signals import Composed, Regular, Table
 from .tank import StaticMap, _apply_map
@@ -102,7 +103,7 @@ def _read_table(path: Path, source, key):
     return t, x
 
 
-class Piston(Boundary):
+class Piston(Boundary, PressureBoundary):
     """Piston wavemaker: wall particles whose face follows x_m + X(t) and carry dX/dt."""
 
     params = {

@@ -28,7 +28,8 @@ import numpy as np
 from numba import njit, prange
 from scipy.spatial import cKDTree
 
-from sphframe import DUMMY, WALL, Boundary, CaseError, Param, PressureMap
+from sphframe import DUMMY, WALL, Boundary, CaseError, Param
+from sphframe_isph.boundary import PressureBoundary, PressureMap
 from sphframe import operators as sph
 from sphframe.case import periodic_bounds
 
@@ -217,7 +218,7 @@ def _count_outside(pos, n_fluid, lo, hi, closed_top):
     return c
 
 
-class Tank(Boundary):
+class Tank(Boundary, PressureBoundary):
     """Rectangular tank [origin, origin + size] with wall particles on every side but the top."""
 
     params = {
