@@ -77,7 +77,8 @@ def main() -> None:
         rh = case["rheology"]
         eta_max = rh["mu_p_Pa_s"] + rh["tau_y_Pa"] * rh["m_s"]
         h = case["particles"]["h_over_dx"] * s["dx_m"]
-        dt_explicit = case["time"]["viscous"] * h ** 2 * case["fluid"]["rho0_kg_m3"] / eta_max
+        dt_explicit = (case["steps"]["viscosity"]["dt_coefficient"] * h ** 2
+                       * case["fluid"]["rho0_kg_m3"] / eta_max)
         t0 = time.perf_counter()
         ex = sphframe.run("bingham_slump", out=f"{tmp}/explicit", output__writers=[],
                           output__progress=False,

@@ -28,16 +28,15 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
     },
     "time": {
         "end_s": Param(1.0, "simulated end time", ge=0.0),
-        "step": Param("adaptive", "'adaptive': dt = min(cfl h/|v|max, viscous h^2/nu_max, "
-                      "force sqrt(h/|a|max), dt_max_s), shortened to land on every frame; "
+        "step": Param("adaptive", "'adaptive': dt = min(cfl h/|v|max, force sqrt(h/|a|max), "
+                      "dt_max_s, the steps' own limits), shortened to land on every frame; "
                       "'fixed': dt = dt_s throughout", str, choices=("adaptive", "fixed")),
         "dt_s": Param(5e-4, "the time step with step = 'fixed'; with 'adaptive' the first "
                             "step at most", gt=0.0),
         "cfl": Param(0.4, "C_cfl: dt <= C_cfl h / |v|max (advection)", gt=0.0, le=1.0),
-        "viscous": Param(0.125, "C_visc: dt <= C_visc h^2 / nu_max (explicit viscosity)",
-                         gt=0.0, le=1.0),
-        "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the largest of "
-                             "the body force and the fluid's acceleration in the last step",
+        "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the fluid's "
+                             "largest acceleration in the last step (a step that applies a "
+                             "force may limit dt by it with the same C_force)",
                        gt=0.0, le=1.0),
         "dt_max_s": Param(3e-3, "largest adaptive step (the step at rest; see "
                                 "docs/method.md for why 3 ms)", gt=0.0),
@@ -233,6 +232,7 @@ def resolve(raw: dict, plugins, src: str) -> dict:
         if name not in SECTIONS:
             raise CaseError(src, name, f"unknown section{suggest(name, SECTIONS)}; "
                                        f"sections: {', '.join(SECTIONS)}")
+    _check_moved_keys(raw, plugins.operators, src)
     case: dict[str, Any] = {}
     case["particles"] = _validate_section(raw, "particles", CORE_SCHEMA["particles"], src, None)
     dim = case["particles"]["dim"]
@@ -290,6 +290,18 @@ def resolve(raw: dict, plugins, src: str) -> dict:
     if not case["output"]["dir"]:
         case["output"]["dir"] = str(Path("results") / case["case"]["name"])
     return case
+
+
+def _check_moved_keys(raw, ops, src) -> None:
+    """Refuse a key that a step operator has taken over (its class's ``moved_keys``, old
+    dotted key -> the key in its ``[steps.<name>]`` table), naming where it went."""
+    for name in ops.names():
+        for old, new in getattr(ops.get(name), "moved_keys", {}).items():
+            section, _, key = old.partition(".")
+            table = raw.get(section)
+            if isinstance(table, dict) and key in table:
+                raise CaseError(src, old, f"has moved to steps.{name}.{new}: set {new} in "
+                                          f"[steps.{name}] instead")
 
 
 def _known(registry, plugins) -> str:

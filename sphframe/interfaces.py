@@ -107,6 +107,10 @@ class Operator(Stateful):
     writes: ClassVar[tuple[str, ...]] = ()
     declares: ClassVar[dict[str, Any]] = {}
     params: ClassVar[dict[str, Param]] = {}
+    #: case keys outside ``[steps.<name>]`` that this step's parameters replace (old dotted
+    #: key -> the parameter's name): a case that still sets one is refused with a message
+    #: naming the new key
+    moved_keys: ClassVar[dict[str, str]] = {}
     #: names of the numbers :meth:`report` gives (solver iterations, residual ...): they are
     #: columns ``<step>.<key>`` of run.log, and their mean and maximum go to summary.json
     report_keys: ClassVar[tuple[str, ...]] = ()
@@ -132,8 +136,9 @@ class Operator(Stateful):
     def max_dt(self, particles) -> float:
         """The largest stable step this operator allows now [s] (``inf`` if it sets no limit).
 
-        Called before every adaptive step (``time.step = "adaptive"``); the coefficients of
-        the usual limits are the case's ``time`` keys (``self.ctx.case["time"]``)."""
+        Called before every adaptive step (``time.step = "adaptive"``); the scheduler takes
+        the smallest of these and of its own limits (CFL, the fluid's acceleration, growth,
+        ``time.dt_max_s``). A step's own coefficients are its parameters (``self.p``)."""
         return float("inf")
 
     def report(self) -> tuple:

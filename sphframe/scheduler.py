@@ -331,7 +331,7 @@ class Simulation:
         else:
             h = self.ctx.h_m
             vmax = max(st.stats.get("vmax", 0.0), self._boundary_speed)
-            amax = max(st.stats.get("amax", 0.0), self._g)
+            amax = st.stats.get("amax", 0.0)   # the limits of forces: the steps' max_dt
             limits = [("dt_max", tc["dt_max_s"]),
                       ("cfl", tc["cfl"] * h / vmax if vmax > 0 else math.inf),
                       ("force", tc["force"] * math.sqrt(h / amax) if amax > 0 else math.inf),

@@ -179,7 +179,7 @@ def test_viscous_limit_comes_from_the_rheology_law(tmp_path):
     sim.run()
     rows = [ln.split() for ln in (Path(over["output.dir"]) / "run.log").read_text().splitlines()
             if not ln.startswith("#")]
-    expected = sim.case["time"]["viscous"] * sim.ctx.h_m ** 2 / (mu / 1000.0)
+    expected = sim.case["steps"]["viscosity"]["dt_coefficient"] * sim.ctx.h_m ** 2 / (mu / 1000.0)
     visc = [float(r[2]) for r in rows if r[3] == "viscosity"]
     assert visc and np.allclose(visc, expected, rtol=1e-12)
 

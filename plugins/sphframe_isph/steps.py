@@ -75,7 +75,7 @@ class Viscosity(Operator):
     the mirror). With the laplacian form, eta is the viscosity of v^n, the velocity at the
     start of the time step.
 
-    The explicit step is stable for dt <= C_visc h^2 rho0 / eta_max (``time.viscous``). With
+    The explicit step is stable for dt <= C_visc h^2 rho0 / eta_max (``dt_coefficient``). With
     the laplacian form, ``integration = "implicit"`` takes the viscous term backward in time
     instead (viscous_implicit.py: no step limit, eta lagged at v*), and ``"auto"`` does so
     on the steps whose dt exceeds the explicit limit of that step's largest viscosity: a
@@ -104,7 +104,7 @@ class Viscosity(Operator):
                                 "viscosity drops by orders of magnitude at a plug edge)", str,
                                 choices=("arithmetic", "logarithmic")),
         "integration": Param("auto", "time integration of the viscous term: 'explicit' "
-                             "(forward Euler, dt limited by time.viscous), 'implicit' "
+                             "(forward Euler, dt limited by dt_coefficient), 'implicit' "
                              "(backward Euler, no limit; needs form = 'laplacian') or 'auto' "
                              "(implicit on the steps where dt exceeds the explicit limit, with "
                              "form = 'laplacian'; explicit with form = 'divergence')", str,
@@ -118,11 +118,14 @@ class Viscosity(Operator):
                                     "(steady flows exact at any dt, a yield-stress fluid at "
                                     "rest holds its shape); 'none' the velocity it receives",
                                     str, choices=("forces", "none")),
+        "dt_coefficient": Param(0.125, "C_visc of the explicit step's limit dt <= C_visc h^2 "
+                                       "rho0 / eta_max (was time.viscous)", gt=0.0, le=1.0),
         "rtol": Param(1e-8, "implicit: relative residual of the linear solve per velocity "
                             "component", gt=0.0, le=0.1),
         "max_iterations": Param(1000, "implicit: iterations of the linear solve per velocity "
                                       "component before the step fails", int, ge=1),
     }
+    moved_keys = {"time.viscous": "dt_coefficient"}
     reads = ("position", "velocity", "velocity_n", "density", "mass")
     writes = ("velocity", "shear_rate", "viscosity")
     declares = {"shear_rate": 1, "viscosity": 1}
@@ -243,7 +246,7 @@ class Viscosity(Operator):
 
     def _explicit_limit(self, eta_max):
         nu = eta_max / self.ctx.rho0_kg_m3
-        return self.ctx.case["time"]["viscous"] * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+        return self.p["dt_coefficient"] * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
 
     def _goes_implicit(self, p, dt):
         if not self.can_be_implicit:
