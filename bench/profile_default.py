@@ -33,7 +33,7 @@ PARTS = [
     (projection, "free_surface_marks", "projection: free-surface marks"),
     (projection, "correction_matrices", "projection: correction matrices"),
     (projection.PressureProjection, "_boundary_map", "projection: wall pressure maps"),
-    (projection, "_assemble", "projection: assembly of B"),
+    (projection, "_assemble_gradient_rows", "projection: assembly of B"),
     (projection.SurfaceCorrection, "__call__", "projection: surface correction"),
     (sbp, "solve_columns", "  correction: its column solve"),
     (projection.CoarseSpace, "build", "projection: coarse space"),

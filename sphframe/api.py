@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import checkpoint, rundir
-from .case import _toml_value, apply_overrides, read_toml, resolve
+from .case import toml_value, apply_overrides, read_toml, resolve
 from .errors import CaseError, PluginError
 from .params import suggest
 from .plugins import Plugins
@@ -76,7 +76,7 @@ def _override_error(e: CaseError, dotted: Mapping[str, Any]) -> CaseError:
         if key and (related or law_changed):
             msg = e.detail
             try:
-                shown = _toml_value(v)
+                shown = toml_value(v)
             except TypeError:
                 shown = repr(v)
             note = (f"set by the override {k}={shown}" if related else

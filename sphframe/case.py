@@ -533,7 +533,8 @@ _ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f
             "\r": "\\r"}
 
 
-def _toml_key(k) -> str:
+def toml_key(k) -> str:
+    """A key as TOML writes it: bare where it may be, else a quoted string."""
     k = str(k)
     return k if _BARE_KEY.match(k) else _toml_str(k)
 
@@ -550,7 +551,9 @@ def _toml_str(v: str) -> str:
     return '"' + "".join(out) + '"'
 
 
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
+    """A case value (bool, number, string, list, table) as TOML text: the one writer of case
+    values, for resolved cases, override messages and sweep labels."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -566,9 +569,9 @@ def _toml_value(v) -> str:
     if isinstance(v, Path):
         return _toml_str(str(v))
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        items = [f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items() if x is not None]
+        items = [f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None]
         return "{ " + ", ".join(items) + " }" if items else "{}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
@@ -588,10 +591,10 @@ def to_toml(case: dict) -> str:
         if header:
             lines.append(f"[{header}]")
             for k, v in scalars.items():
-                lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+                lines.append(f"{toml_key(k)} = {toml_value(v)}")
             lines.append("")
         for k, v in subs.items():
-            emit(f"{header}.{_toml_key(k)}" if header else _toml_key(k), v)
+            emit(f"{header}.{toml_key(k)}" if header else toml_key(k), v)
 
     top = {k: v for k, v in case.items() if not isinstance(v, dict)}
     if top:

@@ -134,8 +134,8 @@ def _chunk_spans(env_ptr, glo, ghi, off):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(indptr, indices, values, weight, groups, mask, first, env_ptr, env, sg, sv,
-              scale, glo, ghi, off, cbuf, sbuf):
+def _assemble_coarse_matrix(indptr, indices, values, weight, groups, mask, first, env_ptr, env,
+                            sg, sv, scale, glo, ghi, off, cbuf, sbuf):
     """env = the lower envelope of (B P)^T W (B P), row by row (row a: columns first[a]..a);
     scale[a] = the sum of diag(B^T W B) over group a's members (what its diagonal would be if
     its members did not cancel). Each row chunk m adds its rows into its own span of
@@ -343,8 +343,9 @@ class CoarseSpace:
         if width > self.sg.shape[1] or B.values.shape[1] > self.sv.shape[2]:
             self.sg = np.zeros((CHUNKS, width + 16), dtype=np.int64)
             self.sv = np.zeros((CHUNKS, width + 16, max(4, B.values.shape[1])))
-        _assemble(B.indptr, B.indices, B.values, weight, self.groups, mask, self.first,
-                  self.env_ptr, self.env, self.sg, self.sv, self.scale[:ng], self.glo,
-                  self.ghi, self.off, self.cbuf, self.sbuf)
+        _assemble_coarse_matrix(B.indptr, B.indices, B.values, weight, self.groups, mask,
+                                self.first, self.env_ptr, self.env, self.sg, self.sv,
+                                self.scale[:ng], self.glo, self.ghi, self.off, self.cbuf,
+                                self.sbuf)
         _factorise(self.first, self.env_ptr, self.env, ng, self.alive, self.scale,
                    self.NULL_TOL, self.PIVOT_TOL)

@@ -4,8 +4,8 @@ numba's on-disk cache (``@njit(cache=True)``) checks only the source file that d
 (its modification time and size). A kernel that calls, or inlines, a kernel from another file
 keeps that callee's machine code in its own cache entry, so after the callee's file changes
 the caller still loads the old code (numba's documented limitation, "Cache invalidation").
-In sphframe that is the rule, not the exception: ``projection._assemble`` inlines
-``operators._tensor``, every solver calls :mod:`sphframe.linalg`.
+In sphframe that is the rule, not the exception: ``projection._assemble_gradient_rows``
+inlines ``operators._tensor``, every solver calls :mod:`sphframe.linalg`.
 
 This module puts a *source-tree digest* into the stamp that numba stores with each cached
 kernel and compares on load. Every ``.py`` file of a guarded tree takes part, by content, so

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .case import _toml_value, parse_value
+from .case import toml_value, parse_value
 from .errors import CaseError
 from .fileio import atomic_path, write_json
 from .folderlock import FolderLock
@@ -88,7 +88,7 @@ def _leaf(key: str) -> str:
 
 def _text(value) -> str:
     try:
-        return _toml_value(value)
+        return toml_value(value)
     except TypeError:
         return repr(value)
 
@@ -401,7 +401,7 @@ def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
     return ds
 
 
-def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
+def _assemble_dataset(root: Path, pl: Plan, records: dict, attrs: dict):
     import xarray as xr
 
     from .gauges import cf_attrs
@@ -498,7 +498,7 @@ def gather(out):
             rec = ({"status": s.get("status", LOST), "error": s.get("cause") or ""} if s
                    else {"status": LOST, "error": "the member never reported"})
         records[m.folder] = rec
-    return _assemble(root, pl, records, _attrs(meta))
+    return _assemble_dataset(root, pl, records, _attrs(meta))
 
 
 def _attrs(meta: dict) -> dict:
@@ -737,7 +737,7 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
     meta["records"] = records
     meta["wall_s"], meta["members_wall_s"] = wall, members_wall
     write_json(root / PLAN, meta)
-    ds = _assemble(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
+    ds = _assemble_dataset(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
                                        "members_wall_s": members_wall})
     _write(ds, root / GATHERED)
     if progress:

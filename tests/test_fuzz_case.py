@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sphframe import cli
-from sphframe.case import CORE_SCHEMA, _toml_key, _toml_value
+from sphframe.case import CORE_SCHEMA, toml_key, toml_value
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = tomllib.loads((ROOT / "cases" / "dam_break.toml").read_text())
@@ -69,7 +69,7 @@ def _toml(case: dict) -> str:
     """A TOML text for a fuzzed case (tables as inline tables: any nesting)."""
     lines = []
     for k, v in case.items():
-        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        lines.append(f"{toml_key(k)} = {toml_value(v)}")
     return "\n".join(lines) + "\n"
 
 

@@ -87,8 +87,8 @@ def _prefix(indptr):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, penalty, indptr,
-              indices, values, g_offset):
+def _assemble_gradient_rows(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
+                            penalty, indptr, indices, values, g_offset):
     """Fill B's rows (see :func:`_row_sizes`) and the gradient of the boundary offsets.
 
     Each entry holds the dim components of the gradient and, as one more component, the row
@@ -592,8 +592,9 @@ class PressureProjection(Operator):
         """Fill B (self.M), the boundary offsets' gradient and the target v**/dt - G(offsets)."""
         nf, B = p.n_fluid, self.M
         _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
-        _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
-                  self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
+        _assemble_gradient_rows(pairs, p.mass, p.density, corr, nf, self.map_ptr,
+                                self.map_cols, self.map_w, self.map_off, self.penalty,
+                                B.indptr, B.indices, B.values, self.g_offset)
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
         if self.sbp:
             it, res, _ = self.correction(B, pairs, p.mass, p.density, p.position, self.mask,

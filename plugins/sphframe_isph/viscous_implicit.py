@@ -50,8 +50,9 @@ def _prefix(indptr):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max, logarithmic,
-              n_fluid, dt, indptr, indices, values, rhs):
+def _assemble_viscous_matrix(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance,
+                             mirror_max, logarithmic, n_fluid, dt, indptr, indices, values,
+                             rhs):
     """Row i of m_i (I - dt L) and of the right-hand side m_i (v~_i (``v_fluid``) + the
     boundary terms) (boundary velocities from ``v``, all particles).
 
@@ -152,8 +153,9 @@ class BackwardEulerViscosity:
         _row_sizes(pairs.count, pairs.index, nf, A.indptr)
         _prefix(A.indptr)
         A.reserve(int(A.indptr[nf]))
-        _assemble(pairs, mass, rho, self.predicted, velocity, eta, eta2, wall_distance, mirror_max,
-                  logarithmic, nf, dt, A.indptr, A.indices, A.values, self.rhs)
+        _assemble_viscous_matrix(pairs, mass, rho, self.predicted, velocity, eta, eta2,
+                                 wall_distance, mirror_max, logarithmic, nf, dt, A.indptr,
+                                 A.indices, A.values, self.rhs)
         iterations, worst = 0, 0.0
         for k in range(self.dim):
             _column(self.rhs, k, nf, self.b)
