@@ -21,22 +21,20 @@ export OMP_NUM_THREADS=2
 # CPU steal during each run (the host is shared; a run with steal is not comparable)
 steal() { awk '/^cpu /{print $9, $2+$3+$4+$5+$6+$7+$8+$9}' /proc/stat; }
 report_steal() { read -r s1 t1 < <(steal); echo "CPU steal during the run: $(( 100 * (s1 - $1) / (t1 - $2 + 1) )) %"; }
-echo "== sphframe, default scheme (adaptive dt), dx = $DX m"
-read -r s0 t0 < <(steal)
-/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx "$DX" --tf 1.5 --threads 2 \
-    --out "$out/default" --set 'output.writers=[]' --set output.progress=false
-report_steal "$s0" "$t0"
-echo "== sphframe, the plain projection (scheme.name = projection), dx = $DX m"
-read -r s0 t0 < <(steal)
-/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break --dx "$DX" --tf 1.5 --threads 2 \
-    --out "$out/projection" --set 'output.writers=[]' --set output.progress=false \
+# sphframe_run LABEL CASE DIR [more sphframe run options]: one timed sphframe run to 1.5 s
+sphframe_run() {
+    local label=$1 case=$2 dir=$3
+    shift 3
+    echo "== sphframe, $label, dx = $DX m"
+    read -r s0 t0 < <(steal)
+    /usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run "$case" --dx "$DX" --tf 1.5 \
+        --threads 2 --out "$out/$dir" --set 'output.writers=[]' --set output.progress=false "$@"
+    report_steal "$s0" "$t0"
+}
+sphframe_run "default scheme (adaptive dt)" dam_break default
+sphframe_run "the plain projection (scheme.name = projection)" dam_break projection \
     --set scheme.name=projection
-report_steal "$s0" "$t0"
-echo "== sphframe, the paper's scheme, dt = 4e-4 s, dx = $DX m"
-read -r s0 t0 < <(steal)
-/usr/bin/time -f "wall %e s, peak RSS %M kB" sphframe run dam_break_paper --dx "$DX" --tf 1.5 --threads 2 \
-    --out "$out/paper" --set 'output.writers=[]' --set output.progress=false
-report_steal "$s0" "$t0"
+sphframe_run "the paper's scheme, dt = 4e-4 s" dam_break_paper paper
 echo "== SPlisHSPlasH 2.19 DFSPH, particle radius $R m"
 # its wheel's GL library crashes on import otherwise (../shared/spec/peers.md)
 read -r s0 t0 < <(steal)
