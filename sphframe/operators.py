@@ -91,8 +91,7 @@ def _store_tensor(out, i, dim, t00, t01, t02, t10, t11, t12, t20, t21, t22):
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def shepard_sum(pairs, mass, rho, i0, i1, out):
     """Kernel sum ``sum_j (m_j/rho_j) W_ij`` including ``j = i`` (Eq. 3 with A = 1) [-]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, wk, w0 = pairs.count, pairs.index, pairs.w, pairs.w0
     for i in prange(i0, i1):
         s = mass[i] / rho[i] * w0
         for n in range(count[i]):
@@ -105,8 +104,7 @@ def shepard_sum(pairs, mass, rho, i0, i1, out):
 def density_summation(pairs, mass, i0, i1, out):
     """Summation density ``rho_i = sum_j m_j W_ij`` including ``j = i`` (Eq. 3 with A = rho)
     [kg/m^3]; deficient near a free surface, where neighbours are missing."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, wk, w0 = pairs.count, pairs.index, pairs.w, pairs.w0
     for i in prange(i0, i1):
         s = mass[i] * w0
         for n in range(count[i]):
@@ -121,8 +119,7 @@ def gradient_symmetric(pairs, mass, rho, a, i0, i1, out):
     For A = pressure [Pa] the result is an acceleration times -1 [m/s^2]. Pairwise
     antisymmetric, so the total momentum exchanged between particles is zero.
     """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = out.shape[1]
     for i in prange(i0, i1):
         ai = a[i] / (rho[i] * rho[i])
@@ -139,8 +136,7 @@ def gradient_symmetric(pairs, mass, rho, a, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _velocity_gradient_2d(pairs, mass, rho, v, i0, i1, out):
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     for i in prange(i0, i1):
         u0, u1 = v[i, 0], v[i, 1]
         g00 = g01 = g10 = g11 = 0.0
@@ -158,8 +154,7 @@ def _velocity_gradient_2d(pairs, mass, rho, v, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _velocity_gradient_nd(pairs, mass, rho, v, i0, i1, out):
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)
@@ -197,8 +192,7 @@ def velocity_gradient(pairs, mass, rho, v, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _divergence_symmetric_2d(pairs, mass, rho, tau, i0, i1, out):
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     for i in prange(i0, i1):
         c = 1.0 / (rho[i] * rho[i])
         a00, a01, a10, a11 = tau[i, 0, 0] * c, tau[i, 0, 1] * c, tau[i, 1, 0] * c, tau[i, 1, 1] * c
@@ -215,8 +209,7 @@ def _divergence_symmetric_2d(pairs, mass, rho, tau, i0, i1, out):
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def _divergence_symmetric_nd(pairs, mass, rho, tau, i0, i1, out):
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = out.shape[1]
     for i in prange(i0, i1):
         c = 1.0 / (rho[i] * rho[i])
@@ -254,8 +247,7 @@ def divergence_symmetric(pairs, mass, rho, tau, i0, i1, out):
 def continuity_rate(pairs, mass, v, i0, i1, j0, j1, out):
     """``(D rho/Dt)_i = sum_j m_j (v_i - v_j) . grad_i W_ij`` (Eq. 13) over neighbours j in
     ``[j0, j1)`` only (all particles: ``0, n``) [kg/m^3/s]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)
@@ -325,8 +317,7 @@ def kernel_sum_gradient(pairs, mass, rho, i0, i1, out):
     """Gradient of the kernel sum, ``grad C_i = sum_j (m_j/rho_j) grad_i W_ij`` [1/m]: zero in
     a uniform particle arrangement, pointing towards denser regions (used by particle shifting
     and free-surface normals)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = out.shape[1]
     for i in prange(i0, i1):
         s0 = s1 = s2 = 0.0
@@ -350,8 +341,7 @@ def gradient_correction_matrix(pairs, mass, rho, i0, i1, j0, j1, out):
     the kernel support is truncated (walls, free surface). A particle whose moment is singular
     (fewer than dim + 1 neighbours not on a line/plane) gets the identity.
     """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = out.shape[1]
     for i in prange(i0, i1):
         # M^T[b, a] = -sum f r_a r_b is symmetric: accumulate its six distinct entries
@@ -440,8 +430,7 @@ def gradient_corrected(pairs, mass, rho, a, corr, i0, i1, j0, j1, out):
     grad_i W_ij`` over neighbours j in ``[j0, j1)`` with ``L = corr`` from
     :func:`gradient_correction_matrix` over the same neighbours; exact for linear A
     [units of A / m]. Not antisymmetric: for diagnostics and interpolation, not pair forces."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = out.shape[1]
     for i in prange(i0, i1):
         s0 = s1 = s2 = 0.0

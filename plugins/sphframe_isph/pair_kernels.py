@@ -29,8 +29,7 @@ def velocity_gradient_mirrored(pairs, mass, rho, v, wall_distance, mirror_max, n
     (index >= ``n_fluid``): ``v_j = -min(d_j / d_i, mirror_max) v_i`` from ``wall_distance``
     d [m] (see :func:`viscous_laplacian`), so that the shear rate next to a wall is the one
     of a velocity vanishing on the wall surface [1/s]; ``out`` (n, dim, dim)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(i0, i1):
         for a in range(dim):
@@ -68,8 +67,7 @@ def laplacian_split(pairs, mass, rho, a, eta2, i0, i1, diag, off):
     writes ``diag_i = sum_j K_ij`` and ``off_i = sum_j K_ij A_j``, so that
     ``(div (1/rho grad A))_i = diag_i A_i - off_i``. ``eta2`` = eta^2 [m^2] (eta = 0.1 h).
     """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(i0, i1):
         sd = 0.0
@@ -95,8 +93,7 @@ def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
     cancels (after Schwaiger 2008; Fatehi & Manzari 2011). With a full, symmetric support the
     added term is zero.
     """
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(i0, i1):
         g0, g1, g2 = _vec(grad, i, dim)
@@ -112,8 +109,7 @@ def laplacian_first_moment(pairs, mass, rho, grad, eta2, i0, i1, off):
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def laplacian(pairs, mass, rho, a, eta2, i0, i1, out):
     """``(div (1/rho grad A))_i`` by Eq. 7 [units of A / (kg/m^3) / m^2]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(i0, i1):
         s = 0.0
@@ -207,8 +203,7 @@ def viscous_laplacian(pairs, mass, rho, v, eta, eta2, wall_distance, mirror_max,
 def xsph_velocity(pairs, mass, rho, v, eps, i0, i1, j0, j1, out):
     """XSPH: ``v_i + eps sum_j 2 m_j/(rho_i + rho_j) (v_j - v_i) W_ij`` over neighbours j in
     ``[j0, j1)`` only (normally the fluid) [m/s]."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, wk = pairs.count, pairs.index, pairs.w
     dim = v.shape[1]
     for i in prange(i0, i1):
         u0, u1, u2 = _vec(v, i, dim)

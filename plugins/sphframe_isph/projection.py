@@ -69,8 +69,7 @@ def _map_count(rows, ptr):
 def _row_sizes(pairs, nf, map_ptr, indptr):
     """Entries of each fluid row of B: the self term, each fluid neighbour, and each fluid
     pressure a boundary neighbour's map reads."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index = pairs.count, pairs.index
     for i in prange(nf):
         s = 1
         for n in range(count[i]):
@@ -94,8 +93,7 @@ def _assemble_gradient_rows(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w
     Each entry holds the dim components of the gradient and, as one more component, the row
     of ``penalty * (I - S)`` (``penalty`` (nf,) [1/(kg/m^3 m)]; zero on boundary entries), so
     that B^T W B is the projection's matrix with the grid-scale penalty already in it."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk, wk, w0 = pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w, pairs.w0
     dim = rij.shape[2]
     for i in prange(nf):
         e0 = indptr[i]
@@ -158,8 +156,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
     Lo's coefficient, L_i grad P the corrected gradient (the one pressure_correction applies),
     boundary pressures through their maps; ``l_const`` gets the maps' offsets' part. Exact
     (zero) for a linear pressure also where the free surface or a wall truncates the kernel."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(nf):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
@@ -210,8 +207,7 @@ def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
     speed). A boundary particle counts with its velocity plus ``wall_dv`` (g dt): the part of
     v** that the static walls' hydrostatic pressure removes, so a fluid at rest has no
     source."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(nf):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
@@ -289,8 +285,7 @@ def _interpolation(pairs, mass, rho, nf, i):
     i over its fluid neighbours: S_ij = V_j W_ij (a + b . (r_j - r_i)), so that
     sum_j S_ij = 1 and sum_j S_ij (r_j - r_i) = 0. ok is False where the moments are
     singular (a droplet): that particle's row of I - S is then left empty."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk, w0 = pairs.count, pairs.index, pairs.rij, pairs.w, pairs.w0
     dim = rij.shape[2]
     m0 = mass[i] / rho[i] * w0
     m10 = m11 = m12 = 0.0

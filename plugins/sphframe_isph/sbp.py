@@ -74,8 +74,7 @@ def wall_tangents(pairs, mass, rho, nf, has_wall, tangent):
     """``has_wall[i]`` = 1 where fluid particle i has a boundary neighbour; ``tangent[i]`` the
     unit vector along the wall there, normal to sum_w V_w grad W_iw over its boundary
     neighbours (zero where that sum vanishes)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     for i in prange(nf):
         n0 = n1 = 0.0
         hw = 0
@@ -147,8 +146,7 @@ def row_projectors(indptr, indices, kidx, row_b, pairs, mask, pos, nf, rtype, ce
     over its changing entries (1, x - c, y - c; without the constant on a row touching the
     surface). ``rtype[i]``: ROW_FULL, ROW_TOUCHING, or ROW_FROZEN where the conditions leave
     no freedom (the row is left as it is)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index = pairs.count, pairs.index
     for i in prange(nf):
         rtype[i] = ROW_FROZEN
         if row_b[i] == 0:

@@ -544,8 +544,7 @@ def _tangential_near_surface(pairs, surface, i0, i1, grad_c):
     """For particles with free-surface neighbours, drop the part of grad C along the direction
     towards those neighbours (the local surface normal), so shifting moves them along the
     surface, not into it (after Lind et al. 2012)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk = pairs.count, pairs.index, pairs.rij, pairs.w
     dim = rij.shape[2]
     for i in prange(i0, i1):
         if surface[i] > 0.5:

@@ -18,6 +18,9 @@ Wall pressure (``wall_pressure``):
 * ``"static"`` (for ``pressure_projection``): the kernel average of the fluid pressure plus the
   hydrostatic difference, P_w = sum_f W_wf (P_f + rho_f g . (r_w - r_f)) / sum_f W_wf (Adami et
   al. 2012 for walls at rest), an affine map of the fluid pressure (:meth:`Tank.pressure_map`).
+
+The wall pressure, the pressure map and the wall distances are the methods of
+``sphframe_isph.boundary.PressureBoundary``, through which the ISPH steps reach a boundary.
 """
 
 from __future__ import annotations
@@ -51,8 +54,7 @@ def _extrapolate_pressure(pairs, pressure, rho, vel, normal, grad, n_fluid, dt, 
     Neumann condition dP/dn = rho (v** - v_w) . n / dt (for fluid at rest v** = g dt: the
     hydrostatic term of Adami et al. 2012); the tangential part is the fluid's own pressure
     gradient, so a lone particle sliding along a wall gets no pressure support."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk = pairs.count, pairs.index, pairs.rij, pairs.w
     dim = rij.shape[2]
     for w in prange(k0, k1):
         num = 0.0
@@ -95,8 +97,7 @@ def _static_map(pairs, rho, own, n_fluid, g, min_fluid, rows, cols, weights, off
     """The static wall-pressure map (see :meth:`Tank.pressure_map`) into preallocated arrays,
     over the fluid neighbours that have at least ``min_fluid`` fluid neighbours themselves;
     returns the number of entries, or -1 if ``rows`` is too short."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk = pairs.count, pairs.index, pairs.rij, pairs.w
     dim = rij.shape[2]
     m = 0
     for k in range(own.shape[0]):
