@@ -62,15 +62,11 @@ def _tensor(t, i, dim):
     return t00, t01, t02, t10, t11, t12, t20, t21, t22
 
 
-#: Public names of the unpacking helpers, for plugins' own compiled pair loops:
+#: Public names of the two unpacking helpers, for plugins' own compiled pair loops:
 #: ``r0, r1, r2 = pair_separation(rij, i, n, dim)`` (r_ij of the n-th pair of i, zeros beyond
 #: dim) and ``t00, ..., t22 = tensor_entries(t, i, dim)`` (t[i] row-major, zeros beyond dim).
 pair_separation = _sep
 tensor_entries = _tensor
-#: ``u0, u1, u2 = particle_vector(a, i, dim)`` (row i of an (n, dim) array, zeros beyond dim)
-#: and ``store_vector(out, i, dim, x, y, z)`` (its inverse: the first dim of them into row i).
-particle_vector = _vec
-store_vector = _store
 
 
 @njit(cache=True, inline="always")
