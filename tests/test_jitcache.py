@@ -77,7 +77,7 @@ def test_sphframe_kernels_carry_the_tree_stamp():
     from sphframe import linalg
     import sphframe_isph.projection as projection
 
-    for kernel in (linalg._dot, projection._assemble):
+    for kernel in (linalg._dot, projection._assemble_gradient_rows):
         locator = kernel._cache._impl.locator
         assert isinstance(locator, jitcache.TreeStampedLocator)
         assert locator.get_source_stamp()[1] == jitcache.install()
