@@ -28,16 +28,15 @@ CORE_SCHEMA: dict[str, dict[str, Param]] = {
     },
     "time": {
         "end_s": Param(1.0, "simulated end time", ge=0.0),
-        "step": Param("adaptive", "'adaptive': dt = min(cfl h/|v|max, viscous h^2/nu_max, "
-                      "force sqrt(h/|a|max), dt_max_s), shortened to land on every frame; "
+        "step": Param("adaptive", "'adaptive': dt = min(cfl h/|v|max, force sqrt(h/|a|max), "
+                      "dt_max_s, the steps' own limits), shortened to land on every frame; "
                       "'fixed': dt = dt_s throughout", str, choices=("adaptive", "fixed")),
         "dt_s": Param(5e-4, "the time step with step = 'fixed'; with 'adaptive' the first "
                             "step at most", gt=0.0),
         "cfl": Param(0.4, "C_cfl: dt <= C_cfl h / |v|max (advection)", gt=0.0, le=1.0),
-        "viscous": Param(0.125, "C_visc: dt <= C_visc h^2 / nu_max (explicit viscosity)",
-                         gt=0.0, le=1.0),
-        "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the largest of "
-                             "the body force and the fluid's acceleration in the last step",
+        "force": Param(0.25, "C_force: dt <= C_force sqrt(h / |a|max), |a| the fluid's "
+                             "largest acceleration in the last step (a step that applies a "
+                             "force may limit dt by it with the same C_force)",
                        gt=0.0, le=1.0),
         "dt_max_s": Param(3e-3, "largest adaptive step (the step at rest; see "
                                 "docs/method.md for why 3 ms)", gt=0.0),
@@ -233,6 +232,7 @@ def resolve(raw: dict, plugins, src: str) -> dict:
         if name not in SECTIONS:
             raise CaseError(src, name, f"unknown section{suggest(name, SECTIONS)}; "
                                        f"sections: {', '.join(SECTIONS)}")
+    _check_moved_keys(raw, plugins.operators, src)
     case: dict[str, Any] = {}
     case["particles"] = _validate_section(raw, "particles", CORE_SCHEMA["particles"], src, None)
     dim = case["particles"]["dim"]
@@ -352,6 +352,21 @@ def scheme_values(plugins, name: str) -> dict:
         out["boundaries"][btype] = layered(plugins.boundaries.get(btype).params, table,
                                            f"boundaries.<{btype}>")
     return out
+
+
+def _check_moved_keys(raw, ops, src) -> None:
+    """Refuse a key that a step operator has moved (its class's ``moved_keys``: old dotted
+    key -> the dotted key that holds the value now), naming where it went."""
+    for name in ops.names():
+        for old, new in getattr(ops.get(name), "moved_keys", {}).items():
+            node = raw
+            for part in old.split("."):
+                node = node.get(part, _MISSING) if isinstance(node, dict) else _MISSING
+            if node is not _MISSING:
+                raise CaseError(src, old, f"this key is now {new}: set it there instead")
+
+
+_MISSING = object()
 
 
 def _known(registry, plugins) -> str:
@@ -561,11 +576,7 @@ def _plugin_tables(raw, section, registry, src, dim, allowed_names, plugins=None
             raise CaseError(src, f"{section}.{name}", f"parameters for '{name}', which is not "
                             f"used: it is not listed in {listed} "
                             f"({', '.join(allowed_names) or 'empty'})")
-        moved = getattr(registry.get(kind), "moved_params", {})
         for key in (tables[name] if isinstance(tables[name], dict) else ()):
-            if key in moved:
-                raise CaseError(src, f"{section}.{name}.{key}", f"this key is now "
-                                f"{moved[key]}: set it there")
             if key in (shared or {}):
                 raise CaseError(src, f"{section}.{name}.{key}", "a value the scheme's steps "
                                 f"share ({', '.join(shared[key][1])}): set it once as "
@@ -593,7 +604,8 @@ _ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f
             "\r": "\\r"}
 
 
-def _toml_key(k) -> str:
+def toml_key(k) -> str:
+    """A key as TOML writes it: bare where it may be, else a quoted string."""
     k = str(k)
     return k if _BARE_KEY.match(k) else _toml_str(k)
 
@@ -611,6 +623,8 @@ def _toml_str(v: str) -> str:
 
 
 def toml_value(v) -> str:
+    """A case value (bool, number, string, list, table) as TOML text: the one writer of case
+    values, for resolved cases, override messages and sweep labels."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -628,7 +642,7 @@ def toml_value(v) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
-        items = [f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None]
+        items = [f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items() if x is not None]
         return "{ " + ", ".join(items) + " }" if items else "{}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
@@ -648,10 +662,10 @@ def to_toml(case: dict) -> str:
         if header:
             lines.append(f"[{header}]")
             for k, v in scalars.items():
-                lines.append(f"{_toml_key(k)} = {toml_value(v)}")
+                lines.append(f"{toml_key(k)} = {toml_value(v)}")
             lines.append("")
         for k, v in subs.items():
-            emit(f"{header}.{_toml_key(k)}" if header else _toml_key(k), v)
+            emit(f"{header}.{toml_key(k)}" if header else toml_key(k), v)
 
     top = {k: v for k, v in case.items() if not isinstance(v, dict)}
     if top:

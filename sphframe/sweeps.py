@@ -401,7 +401,7 @@ def _member_dataset(root: Path, pl: Plan, m: Member, record: dict):
     return ds
 
 
-def _assemble(root: Path, pl: Plan, records: dict, attrs: dict):
+def _assemble_dataset(root: Path, pl: Plan, records: dict, attrs: dict):
     import xarray as xr
 
     from .gauges import cf_attrs
@@ -498,7 +498,7 @@ def gather(out):
             rec = ({"status": s.get("status", LOST), "error": s.get("cause") or ""} if s
                    else {"status": LOST, "error": "the member never reported"})
         records[m.folder] = rec
-    return _assemble(root, pl, records, _attrs(meta))
+    return _assemble_dataset(root, pl, records, _attrs(meta))
 
 
 def _attrs(meta: dict) -> dict:
@@ -737,7 +737,7 @@ def sweep(case, vary: Mapping[str, Sequence], *, zipped: bool = False, out=None,
     meta["records"] = records
     meta["wall_s"], meta["members_wall_s"] = wall, members_wall
     write_json(root / PLAN, meta)
-    ds = _assemble(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
+    ds = _assemble_dataset(root, pl, records, {**_attrs(meta), "sweep_wall_s": wall,
                                        "members_wall_s": members_wall})
     _write(ds, root / GATHERED)
     if progress:

@@ -91,6 +91,7 @@ def test_a_shared_value_is_set_once_and_reaches_every_step_that_reads_it():
      r"scheme.max_correction_gain"),
     ("steps.pressure_correction.gradient", "symmetric",
      r"steps.pressure_correction.gradient.*now scheme.pressure_gradient"),
+    ("time.viscous", 0.1, r"time.viscous.*now steps.viscosity.dt_coefficient"),
     ("scheme.max_correction_gain", 0.5, r"scheme.max_correction_gain.*> 1"),
     ("scheme.pressure_gradient", "sym", r"scheme.pressure_gradient.*'sym'.*'symmetric'"),
 ])

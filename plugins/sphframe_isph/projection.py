@@ -6,7 +6,8 @@ The pressure P minimises the kinetic energy left after the correction,
 
 where ``G_i(P) = (1/rho_i) L_i sum_j V_j (P_j - P_i) grad_i W_ij`` is the corrected gradient
 that ``pressure_correction`` then applies, ``P = 0`` on free-surface particles and the boundary
-pressures are affine maps of the fluid pressure (``Boundary.pressure_map``). Its optimality
+pressures are affine maps of the fluid pressure (``PressureBoundary.pressure_map``,
+boundary.py). Its optimality
 condition ``B^T M (v**/dt - B P - g_e) = 0`` is the discrete pressure Poisson equation with the
 divergence that is the exact adjoint of the gradient: the projection removes precisely the part
 of v** that is a discrete pressure gradient, so it can never add kinetic energy, and the step
@@ -39,6 +40,8 @@ from sphframe import operators as sph
 from sphframe.coarse import CoarseSpace, geometric_groups
 from sphframe.linalg import BiCGStabSolver, BlockRows, NormalSolver
 
+from . import boundary
+from . import pair_kernels as pk
 from .sbp import NCOL, SurfaceCorrection
 from .shared import MAX_CORRECTION_GAIN, PRESSURE_GRADIENT
 from .surface import correction_matrices, free_surface_marks
@@ -67,8 +70,7 @@ def _map_count(rows, ptr):
 def _row_sizes(pairs, nf, map_ptr, indptr):
     """Entries of each fluid row of B: the self term, each fluid neighbour, and each fluid
     pressure a boundary neighbour's map reads."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index = pairs.count, pairs.index
     for i in prange(nf):
         s = 1
         for n in range(count[i]):
@@ -85,15 +87,14 @@ def _prefix(indptr):
 
 
 @njit(cache=True, parallel=True)
-def _assemble(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off, penalty, indptr,
-              indices, values, g_offset):
+def _assemble_gradient_rows(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
+                            penalty, indptr, indices, values, g_offset):
     """Fill B's rows (see :func:`_row_sizes`) and the gradient of the boundary offsets.
 
     Each entry holds the dim components of the gradient and, as one more component, the row
     of ``penalty * (I - S)`` (``penalty`` (nf,) [1/(kg/m^3 m)]; zero on boundary entries), so
     that B^T W B is the projection's matrix with the grid-scale penalty already in it."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk, wk, w0 = pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w, pairs.w0
     dim = rij.shape[2]
     for i in prange(nf):
         e0 = indptr[i]
@@ -156,8 +157,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
     Lo's coefficient, L_i grad P the corrected gradient (the one pressure_correction applies),
     boundary pressures through their maps; ``l_const`` gets the maps' offsets' part. Exact
     (zero) for a linear pressure also where the free surface or a wall truncates the kernel."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(nf):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
@@ -166,7 +166,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            k = pk.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             m0 += k * r0
             m1 += k * r1
             m2 += k * r2
@@ -177,7 +177,7 @@ def _assemble_ppe(pairs, mass, rho, corr, nf, map_ptr, map_cols, map_w, map_off,
         for n in range(count[i]):
             j = index[i, n]
             r0, r1, r2 = sph.pair_separation(rij, i, n, dim)
-            k = sph.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
+            k = pk.shao_lo_coefficient(mass[j], rho[i], rho[j], fk[i, n], r0, r1, r2, eta2)
             f = mass[j] / rho[j] * fk[i, n]   # V_j L_i grad_i W_ij, dotted with c_i:
             cg = f * (m0 * (c00 * r0 + c01 * r1 + c02 * r2)
                       + m1 * (c10 * r0 + c11 * r1 + c12 * r2)
@@ -208,8 +208,7 @@ def _ppe_rhs(pairs, mass, rho, corr, vel, wall_dv, nf, inv_dt, l_const, out):
     speed). A boundary particle counts with its velocity plus ``wall_dv`` (g dt): the part of
     v** that the static walls' hydrostatic pressure removes, so a fluid at rest has no
     source."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, fk = pairs.count, pairs.index, pairs.rij, pairs.f
     dim = rij.shape[2]
     for i in prange(nf):
         c00, c01, c02, c10, c11, c12, c20, c21, c22 = sph.tensor_entries(corr, i, dim)
@@ -287,8 +286,7 @@ def _interpolation(pairs, mass, rho, nf, i):
     i over its fluid neighbours: S_ij = V_j W_ij (a + b . (r_j - r_i)), so that
     sum_j S_ij = 1 and sum_j S_ij (r_j - r_i) = 0. ok is False where the moments are
     singular (a droplet): that particle's row of I - S is then left empty."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk, w0 = pairs.count, pairs.index, pairs.rij, pairs.w, pairs.w0
     dim = rij.shape[2]
     m0 = mass[i] / rho[i] * w0
     m10 = m11 = m12 = 0.0
@@ -487,7 +485,7 @@ class PressureProjection(Operator):
 
     def setup(self, p):
         for b in self.ctx.boundaries.items:
-            if not b.has_pressure_map():
+            if not boundary.has_pressure_map(b):
                 raise CaseError(self.ctx.source, f"boundaries.{b.name}",
                                 "the pressure_projection step needs boundaries whose pressure "
                                 "is an affine map of the fluid pressure (a tank: "
@@ -531,9 +529,9 @@ class PressureProjection(Operator):
     def _boundary_map(self, p, nbrs):
         """All boundary pressure maps as one per-particle CSR map (rows: particles)."""
         maps = []
-        for boundary, pmap in self.ctx.boundaries.pressure_maps(p, nbrs):
+        for b, pmap in boundary.pressure_maps(self.ctx.boundaries, p, nbrs):
             if pmap is None:
-                raise CaseError(self.ctx.source, f"boundaries.{boundary.name}",
+                raise CaseError(self.ctx.source, f"boundaries.{b.name}",
                                 "gives no pressure map now (pressure_projection needs one)")
             maps.append(pmap)
         self.map_ptr[:] = 0
@@ -589,8 +587,9 @@ class PressureProjection(Operator):
         """Fill B (self.M), the boundary offsets' gradient and the target v**/dt - G(offsets)."""
         nf, B = p.n_fluid, self.M
         _penalty_scale(p.density, self.p["smoothing"] ** 0.5 / self.ctx.h_m, nf, self.penalty)
-        _assemble(pairs, p.mass, p.density, corr, nf, self.map_ptr, self.map_cols, self.map_w,
-                  self.map_off, self.penalty, B.indptr, B.indices, B.values, self.g_offset)
+        _assemble_gradient_rows(pairs, p.mass, p.density, corr, nf, self.map_ptr,
+                                self.map_cols, self.map_w, self.map_off, self.penalty,
+                                B.indptr, B.indices, B.values, self.g_offset)
         _target(p.velocity, self.g_offset, 1.0 / dt, nf, self.target)
         if self.sbp:
             it, res, _ = self.correction(B, pairs, p.mass, p.density, p.position, self.mask,

@@ -15,6 +15,8 @@ from numba import njit, prange
 from sphframe import FLUID, REQUIRED, WALL, CaseError, Operator, Param, StepFailed
 from sphframe import operators as sph
 
+from . import boundary
+from . import pair_kernels as pk
 from .shared import MAX_CORRECTION_GAIN, PRESSURE_GRADIENT
 from .surface import correction_matrices, free_surface_marks, lattice_shepard
 from .viscous_implicit import BackwardEulerViscosity
@@ -74,7 +76,7 @@ class Viscosity(Operator):
     the mirror). With the laplacian form, eta is the viscosity of v^n, the velocity at the
     start of the time step.
 
-    The explicit step is stable for dt <= C_visc h^2 rho0 / eta_max (``time.viscous``). With
+    The explicit step is stable for dt <= C_visc h^2 rho0 / eta_max (``dt_coefficient``). With
     the laplacian form, ``integration = "implicit"`` takes the viscous term backward in time
     instead (viscous_implicit.py: no step limit, eta lagged at v*), and ``"auto"`` does so
     on the steps whose dt exceeds the explicit limit of that step's largest viscosity: a
@@ -103,7 +105,7 @@ class Viscosity(Operator):
                                 "viscosity drops by orders of magnitude at a plug edge)", str,
                                 choices=("arithmetic", "logarithmic")),
         "integration": Param("auto", "time integration of the viscous term: 'explicit' "
-                             "(forward Euler, dt limited by time.viscous), 'implicit' "
+                             "(forward Euler, dt limited by dt_coefficient), 'implicit' "
                              "(backward Euler, no limit; needs form = 'laplacian') or 'auto' "
                              "(implicit on the steps where dt exceeds the explicit limit, with "
                              "form = 'laplacian'; explicit with form = 'divergence')", str,
@@ -117,11 +119,14 @@ class Viscosity(Operator):
                                     "(steady flows exact at any dt, a yield-stress fluid at "
                                     "rest holds its shape); 'none' the velocity it receives",
                                     str, choices=("forces", "none")),
+        "dt_coefficient": Param(0.125, "C_visc of the explicit step's limit dt <= C_visc h^2 "
+                                       "rho0 / eta_max (was time.viscous)", gt=0.0, le=1.0),
         "rtol": Param(1e-8, "implicit: relative residual of the linear solve per velocity "
                             "component", gt=0.0, le=0.1),
         "max_iterations": Param(1000, "implicit: iterations of the linear solve per velocity "
                                       "component before the step fails", int, ge=1),
     }
+    moved_keys = {"time.viscous": "steps.viscosity.dt_coefficient"}
     reads = ("position", "velocity", "velocity_n", "density", "mass")
     writes = ("velocity", "shear_rate", "viscosity")
     declares = {"shear_rate": 1, "viscosity": 1}
@@ -158,7 +163,8 @@ class Viscosity(Operator):
         self.acc = np.zeros((n, d))
         self.eta2 = 0.01 * self.ctx.h_m ** 2
         if self.mirror:
-            missing = self.ctx.boundaries.wall_distance(p, p.declare("wall_distance", 1))
+            missing = boundary.wall_distances(self.ctx.boundaries, p,
+                                              p.declare("wall_distance", 1))
             if missing:
                 raise CaseError(self.ctx.source, f"boundaries.{missing[0].name}",
                                 "gives no wall distances, which steps.viscosity.wall_velocity "
@@ -181,10 +187,10 @@ class Viscosity(Operator):
         nf = p.n_fluid
         v = p.velocity if v is None else v
         if self.mirror:   # the fluid's with the no-slip on the wall surface, the walls' plain
-            self.ctx.boundaries.wall_distance(p, p["wall_distance"])
-            sph.velocity_gradient_mirrored(pairs, p.mass, p.density, v,
-                                           p["wall_distance"], self.p["mirror_max"], nf, 0,
-                                           nf, self.grad)
+            boundary.wall_distances(self.ctx.boundaries, p, p["wall_distance"])
+            pk.velocity_gradient_mirrored(pairs, p.mass, p.density, v,
+                                          p["wall_distance"], self.p["mirror_max"], nf, 0,
+                                          nf, self.grad)
             sph.velocity_gradient(pairs, p.mass, p.density, v, nf, p.n, self.grad)
         else:
             sph.velocity_gradient(pairs, p.mass, p.density, v, 0, p.n, self.grad)
@@ -230,9 +236,9 @@ class Viscosity(Operator):
             return p
         self._last = (0, 0.0)
         if self.laplacian:
-            sph.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
-                                  self.eta2, wd, mirror_max, log_mean, p.n_fluid, a, b,
-                                  self.acc)
+            pk.viscous_laplacian(pairs, p.mass, p.density, p.velocity, p["viscosity"],
+                                 self.eta2, wd, mirror_max, log_mean, p.n_fluid, a, b,
+                                 self.acc)
         else:
             sph.viscous_stress(self.strain, p["viscosity"], 0, p.n, self.tau)
             sph.divergence_symmetric(pairs, p.mass, p.density, self.tau, a, b, self.acc)
@@ -241,7 +247,7 @@ class Viscosity(Operator):
 
     def _explicit_limit(self, eta_max):
         nu = eta_max / self.ctx.rho0_kg_m3
-        return self.ctx.case["time"]["viscous"] * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
+        return self.p["dt_coefficient"] * self.ctx.h_m ** 2 / nu if nu > 0 else math.inf
 
     def _goes_implicit(self, p, dt):
         if not self.can_be_implicit:
@@ -416,17 +422,17 @@ class PressureExplicit(Operator):
             sph.gradient_correction_matrix(pairs, p.mass, p.density, 0, n, 0, p.n, self.corr)
             sph.limit_correction(self.corr, self.p["max_correction_gain"], 0, n)
         for _ in range(self.p["sweeps"]):
-            sph.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
-                                self.diag, self.off)
+            pk.laplacian_split(pairs, p.mass, p.density, p.pressure, self.eta2, 0, n,
+                               self.diag, self.off)
             if consistent:  # the gradient of the previous iterate, as Jacobi lags P_j too
                 sph.gradient_corrected(pairs, p.mass, p.density, p.pressure, self.corr, 0, n,
                                        0, p.n, self.grad)
-                sph.laplacian_first_moment(pairs, p.mass, p.density, self.grad, self.eta2, 0,
-                                           n, self.off)
+                pk.laplacian_first_moment(pairs, p.mass, p.density, self.grad, self.eta2, 0,
+                                          n, self.off)
             _jacobi_update(p.pressure, self.diag, self.off, p.density, self.ctx.rho0_kg_m3, dt,
                            flag, 0, n, self.p["clamp_negative"], self.new)
             p.pressure[:n] = self.new[:n]
-            self.ctx.boundaries.update_pressure(p, nbrs, dt)
+            boundary.update_pressure(self.ctx.boundaries, p, nbrs, dt)
         return p
 
 
@@ -448,7 +454,7 @@ class PressureCorrection(Operator):
 
     shared_params = {"pressure_gradient": PRESSURE_GRADIENT,
                      "max_correction_gain": MAX_CORRECTION_GAIN}
-    moved_params = {"gradient": "scheme.pressure_gradient"}
+    moved_keys = {"steps.pressure_correction.gradient": "scheme.pressure_gradient"}
     reads = ("position", "density", "mass", "pressure", "velocity")
     writes = ("velocity",)
 
@@ -497,11 +503,11 @@ class XSPH(Operator):
         pairs = nbrs.pairs(p.position)
         if self.p["velocity_epsilon"] > 0.0:
             smooth = p["velocity_xsph"]  # as scratch: it is overwritten just below
-            sph.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["velocity_epsilon"],
-                              a, b, a, b, smooth)
+            pk.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["velocity_epsilon"],
+                             a, b, a, b, smooth)
             p.velocity[a:b] = smooth[a:b]
-        sph.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["epsilon"], a, b, a, b,
-                          p["velocity_xsph"])
+        pk.xsph_velocity(pairs, p.mass, p.density, p.velocity, self.p["epsilon"], a, b, a, b,
+                         p["velocity_xsph"])
         return p
 
 
@@ -529,8 +535,7 @@ def _tangential_near_surface(pairs, surface, i0, i1, grad_c):
     """For particles with free-surface neighbours, drop the part of grad C along the direction
     towards those neighbours (the local surface normal), so shifting moves them along the
     surface, not into it (after Lind et al. 2012)."""
-    count, index, rij, fk, wk, w0 = (pairs.count, pairs.index, pairs.rij, pairs.f, pairs.w,
-                                    pairs.w0)
+    count, index, rij, wk = pairs.count, pairs.index, pairs.rij, pairs.w
     dim = rij.shape[2]
     for i in prange(i0, i1):
         if surface[i] > 0.5:

@@ -1,5 +1,5 @@
 """Backward-Euler viscous step, with Morris et al. (1997)'s pairwise viscous Laplacian
-L_eta v = (1/rho) div(eta grad v) (:func:`sphframe.operators.viscous_laplacian`) and eta lagged
+L_eta v = (1/rho) div(eta grad v) (:func:`sphframe_isph.pair_kernels.viscous_laplacian`) and eta lagged
 at v^n (one Picard linearisation a step).
 
 The step is taken on the velocity the time step is predicted to reach without viscosity,
@@ -27,7 +27,9 @@ import numpy as np
 from numba import njit, prange
 
 from sphframe.linalg import BlockRows, CGSolver
-from sphframe.operators import FASTMATH, viscous_pair
+from sphframe.operators import FASTMATH
+
+from .pair_kernels import viscous_pair
 
 
 @njit(cache=True, parallel=True)
@@ -48,13 +50,14 @@ def _prefix(indptr):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _assemble(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance, mirror_max, logarithmic,
-              n_fluid, dt, indptr, indices, values, rhs):
+def _assemble_viscous_matrix(pairs, mass, rho, v_fluid, v, eta, eta2, wall_distance,
+                             mirror_max, logarithmic, n_fluid, dt, indptr, indices, values,
+                             rhs):
     """Row i of m_i (I - dt L) and of the right-hand side m_i (v~_i (``v_fluid``) + the
     boundary terms) (boundary velocities from ``v``, all particles).
 
     c_ij = -dt m_j eta_ij (r_ij . grad_i W_ij) / (rho_i rho_j (r_ij^2 + eta2)) >= 0, from
-    :func:`sphframe.operators.viscous_pair` as the explicit kernel's:
+    :func:`sphframe_isph.pair_kernels.viscous_pair` as the explicit kernel's:
     a fluid neighbour gives -c_ij off the diagonal and c_ij on it; a boundary particle with
     its own velocity (mirror_max = 0) gives c_ij on the diagonal and c_ij v_j on the right;
     a mirrored one (velocity -min(d_j/d_i, mirror_max) v_i, viscosity eta_i) gives c_ij s on
@@ -150,8 +153,9 @@ class BackwardEulerViscosity:
         _row_sizes(pairs.count, pairs.index, nf, A.indptr)
         _prefix(A.indptr)
         A.reserve(int(A.indptr[nf]))
-        _assemble(pairs, mass, rho, self.predicted, velocity, eta, eta2, wall_distance, mirror_max,
-                  logarithmic, nf, dt, A.indptr, A.indices, A.values, self.rhs)
+        _assemble_viscous_matrix(pairs, mass, rho, self.predicted, velocity, eta, eta2,
+                                 wall_distance, mirror_max, logarithmic, nf, dt, A.indptr,
+                                 A.indices, A.values, self.rhs)
         iterations, worst = 0, 0.0
         for k in range(self.dim):
             _column(self.rhs, k, nf, self.b)
