@@ -40,6 +40,7 @@ def _sep(rij, i, n, dim):
 
 @njit(cache=True, inline="always")
 def _store(out, i, dim, x, y, z):
+    """The first dim of (x, y, z) into row i of ``out``."""
     out[i, 0] = x
     if dim > 1:
         out[i, 1] = y
@@ -62,11 +63,15 @@ def _tensor(t, i, dim):
     return t00, t01, t02, t10, t11, t12, t20, t21, t22
 
 
-#: Public names of the two unpacking helpers, for plugins' own compiled pair loops:
+#: Public names of the row helpers, for plugins' own compiled pair loops:
 #: ``r0, r1, r2 = pair_separation(rij, i, n, dim)`` (r_ij of the n-th pair of i, zeros beyond
-#: dim) and ``t00, ..., t22 = tensor_entries(t, i, dim)`` (t[i] row-major, zeros beyond dim).
+#: dim), ``t00, ..., t22 = tensor_entries(t, i, dim)`` (t[i] row-major, zeros beyond dim),
+#: ``x, y, z = particle_vector(a, i, dim)`` (row i of an (n, dim) array, zeros beyond dim) and
+#: ``store_vector(out, i, dim, x, y, z)`` (the first dim of them into row i).
 pair_separation = _sep
 tensor_entries = _tensor
+particle_vector = _vec
+store_vector = _store
 
 
 @njit(cache=True, inline="always")

@@ -7,7 +7,7 @@ pairwise viscous term with his mirrored no-slip wall velocities (:func:`viscous_
 :func:`viscous_pair`, :func:`pair_viscosity`, :func:`velocity_gradient_mirrored`) and XSPH
 (:func:`xsph_velocity`). They follow the conventions of :mod:`sphframe.operators` (a pair
 table ``pairs``, target rows ``[i0, i1)``, preallocated ``out``), and use only its public
-helpers (with two row helpers of their own), so a plugin's own kernels can be written the same
+helpers, so a plugin's own kernels can be written the same
 way.
 """
 
@@ -19,22 +19,8 @@ from numba import njit, prange
 
 from sphframe.operators import FASTMATH
 from sphframe.operators import pair_separation as _sep
-
-
-@njit(cache=True, inline="always")
-def _vec(a, i, dim):
-    """Row i of an (n, dim) array as three scalars (zeros beyond dim)."""
-    return a[i, 0], (a[i, 1] if dim > 1 else 0.0), (a[i, 2] if dim > 2 else 0.0)
-
-
-@njit(cache=True, inline="always")
-def _store(out, i, dim, x, y, z):
-    """The first dim of (x, y, z) into row i of ``out``."""
-    out[i, 0] = x
-    if dim > 1:
-        out[i, 1] = y
-    if dim > 2:
-        out[i, 2] = z
+from sphframe.operators import particle_vector as _vec
+from sphframe.operators import store_vector as _store
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
