@@ -529,7 +529,9 @@ def plot_vmax(results_dir, output, dpi: int = 150) -> Path:
     g = float(np.linalg.norm(_case_value(case, "physics.gravity_m_s2", d)))
     fig = _figure(6.0, 3.6)
     ax = fig.add_subplot()
-    ax.semilogy(log["t_s"], log["vmax_m_s"] / np.sqrt(g * H), "C0-", lw=1.2)
+    # a short run logs a few lines only: mark them, or a single line would draw nothing
+    marker = "." if len(log["t_s"]) < 50 else None
+    ax.semilogy(log["t_s"], log["vmax_m_s"] / np.sqrt(g * H), "C0-", lw=1.2, marker=marker)
     ax.axhline(1e-3, color="C3", lw=0.8, ls="--", label="0.1 % of $\\sqrt{gH}$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"max $|v|$ / $\sqrt{gH}$")

@@ -153,6 +153,29 @@ def test_each_plot_draws_the_data_where_it_is(results, tmp_path, args, capsys, m
     CHECKS[args[0]](results, fig, dpi, png)
 
 
+def test_a_vmax_plot_of_a_one_line_log_shows_its_point(results, tmp_path, monkeypatch):
+    # a short run with the default log_every has one run.log line: a line plot of one point
+    # draws nothing, so the samples of a short log are marked
+    import shutil
+
+    import matplotlib.image as mpimg
+
+    short = tmp_path / "short"
+    shutil.copytree(results.out_dir, short)
+    log = (short / "run.log").read_text().splitlines()
+    header = [k for k, line in enumerate(log) if not line.startswith("#")][0]
+    (short / "run.log").write_text("\n".join(log[:header + 1]) + "\n")
+    assert len(plot.read_log(short)["t_s"]) == 1
+    saved = []
+    save = plot._save
+    monkeypatch.setattr(plot, "_save", lambda fig, output, dpi: saved.append((fig, dpi))
+                        or save(fig, output, dpi))
+    out = tmp_path / "vmax.png"
+    assert main(["plot", "vmax", str(short), "-o", str(out)]) == 0
+    (fig, dpi), = saved
+    _check_vmax(type("R", (), {"out_dir": short})(), fig, dpi, mpimg.imread(out))
+
+
 def test_front_with_reference_points(results, tmp_path):
     ref = tmp_path / "ref.csv"
     ref.write_text("# Martin & Moyce style points\nT,Z\n0.0, 1.0\n0.5, 1.2\n# end\n1.0 1.5\n")
