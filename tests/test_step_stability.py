@@ -10,7 +10,7 @@ The default scheme's implicit orthogonal projection has none, at the step it tak
 (``time.dt_max_s``) and at a small one, with its summation-by-parts surface correction and
 without it (the ``projection`` scheme), and it removes gravity at rest exactly in one step. (The
 explicit configuration that was the bundled still tank before it had a corner mode growing by
-1.00069 per step: docs/validation.md.)
+1.00069 per step: docs/design/0008-explicit-pressure-at-rest.md.)
 """
 
 from __future__ import annotations

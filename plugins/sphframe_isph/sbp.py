@@ -4,7 +4,7 @@ the kernel (2-D), in compiled code.
 The orthogonal projection's divergence is the adjoint of its gradient B: ``D = -B^T M``. With B
 the corrected difference gradient, a uniform velocity has a non-zero D where the free surface
 truncates the kernel, so a falling block or a moving wave crest sees a spurious pressure
-(docs/method.md, "Its known defect"). This module changes B, each step, by the least amount
+(docs/method.md, "The surface correction: a summation-by-parts gradient"). This module changes B, each step, by the least amount
 ``delta`` (in the sum of squares of the changed entries) such that
 
 * **rows** keep the gradient exact where the fluid is at rest: a row with no free-surface

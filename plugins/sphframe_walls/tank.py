@@ -235,7 +235,7 @@ class Tank(Boundary, PressureBoundary):
                                "dummy particle takes the fluid pressure extrapolated with the "
                                "projection's normal-velocity condition (after Adami et al. "
                                "2012; use with continuity boundary_flux = false, "
-                               "see docs/validation.md); 'static': the fluid pressure "
+                               "see docs/design/0008); 'static': the fluid pressure "
                                "extrapolated with the hydrostatic gradient only, an affine map "
                                "of the fluid pressure (for the pressure_projection step)", str,
                                choices=("solved", "extrapolated", "static")),
