@@ -15,25 +15,15 @@ bench/standing_wave.py. Prints a Markdown table. Never part of the test run.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from solver_settings import validation_module
 
-ROOT = Path(__file__).resolve().parent.parent
 G = 9.81
-
-
-def _tests():
-    spec = importlib.util.spec_from_file_location("test_validation",
-                                                  ROOT / "tests" / "test_validation.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
 
 SCHEMES = {"default": {}, "projection": {"scheme.name": "projection"},
            "ppe": {"scheme.name": "ppe"}}
@@ -102,7 +92,7 @@ def main(argv=None) -> int:
     ap.add_argument("--schemes", nargs="+", default=None,
                     choices=["default", "paper", "projection", "ppe"])
     args = ap.parse_args(argv)
-    tv = _tests()
+    tv = validation_module()
     fn, schemes = RUNS[args.run]
     rows = []
     for scheme in args.schemes or schemes:

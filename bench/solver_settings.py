@@ -24,7 +24,9 @@ ROOT = Path(__file__).resolve().parent.parent
 G = 9.81
 
 
-def _validation_module():
+def validation_module():
+    """tests/test_validation.py as a module: its cases, overrides and Recorder, so a
+    benchmark measures exactly what the test measures."""
     spec = importlib.util.spec_from_file_location("test_validation",
                                                   ROOT / "tests" / "test_validation.py")
     mod = importlib.util.module_from_spec(spec)
@@ -71,7 +73,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from sphframe.case import parse_value
 
-    tv = _validation_module()
+    tv = validation_module()
     print("| variant | wave period vs theory | amplitude lost per period | wave CG its "
           "| dam break arrival | E/E0 at 1.5 s | max E/E0 | dam break CG its | dam break steps "
           "| M&M error |")
